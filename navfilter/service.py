@@ -16,15 +16,21 @@ sample (live sensors) and advances the horizon on that clock while no sample com
 than ``max_clock_offset_s`` from it are rejected. ``measurement`` uses the samples' own (TAG)
 times as the clock, exactly as a replay of a text log: for playing recorded logs at any rate.
 Bad input is counted (health ``decode_rejections`` and per input key) and logged, never fatal.
-Logs are JSON lines on stderr. SIGTERM/SIGINT: inputs closed, the queue fused, outputs and a last
-health published, session closed, exit 0.
+Logs are JSON lines on stderr. SIGTERM/SIGINT: inputs closed, the pending measurements fused, outputs
+and a last health published, session closed, exit 0.
+
+Latency: a sample is decoded, fused and its outputs published in the zenoh callback that delivers
+it (as zenoh's own ping-pong examples do), under one lock shared with the main loop's clock ticks
+and health messages; a queue between the callback and a worker thread would add a thread wake-up
+(on an idle 2-vCPU machine about 0.1-0.5 ms) to every sample. Subscribers and publishers use
+reliable transport with congestion control BLOCK, so a slow step back-pressures the sender
+instead of dropping samples.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import queue
 import sys
 import threading
 import time
@@ -255,7 +261,8 @@ class Daemon:
         self.stream = make_stream(config.ship, config.suite, config.filter_options(), config.fusion_delay_s,
                                   config.datum, max_clock_offset_s=config.max_clock_offset_s, max_pending=20_000)
         self._live = config.clock == "arrival"
-        self._samples: queue.SimpleQueue = queue.SimpleQueue()
+        self._lock = threading.Lock()  # one sample, tick or health message at a time (module docstring)
+        self._pubs: dict = {}
         self._latest_state: bytes | None = None
         self._config_json = json.dumps(finite_json(config.as_dict())).encode()
         self.counters = Counter()
@@ -271,7 +278,13 @@ class Daemon:
 
     # ----------------------------------------------------------------------------------- zenoh
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._samples.put((self.clock(), str(sample.key_expr), sample.payload.to_bytes()))
+        item = (self.clock(), str(sample.key_expr), sample.payload.to_bytes())
+        with self._lock:
+            try:
+                self._process(item, self._pubs)
+            except Exception as err:  # never let a bug escape into zenoh's thread: count it, log it, go on
+                self.counters["internal_errors"] += 1
+                self.log("error", "internal_error", key=item[1], error=repr(err))
 
     def _on_query(self, payload: Callable[[], bytes | None], key: str):
         def reply(query: zenoh.Query) -> None:
@@ -285,8 +298,9 @@ class Daemon:
     def run(self, stop: threading.Event, on_ready: Callable[[], None] | None = None) -> Counter:
         """Serve until ``stop`` is set; returns the counters. Closes nothing it did not open."""
         prefix, s = self.config.prefix, self.session
-        block = dict(congestion_control=zenoh.CongestionControl.BLOCK)
-        pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
+        # REMOTE: its own subscription nmea/* must not receive nmea/out (that would re-enter the callback lock)
+        block = dict(congestion_control=zenoh.CongestionControl.BLOCK, allowed_destination=zenoh.Locality.REMOTE)
+        pubs = self._pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "health": s.declare_publisher(health_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "nmea": s.declare_publisher(nmea_out_key(prefix), encoding=zenoh.Encoding.TEXT_PLAIN, **block)}
         queryables = [s.declare_queryable(state_key(prefix), self._on_query(lambda: self._latest_state,
@@ -301,23 +315,20 @@ class Daemon:
         tick_s = 1.0 / self.config.state_rate_hz
         next_health = self.clock()
         try:
-            while not stop.is_set():
-                try:
-                    self._process(self._samples.get(timeout=tick_s), pubs)
-                except queue.Empty:
+            while not stop.wait(tick_s):
+                with self._lock:
                     if self._live:
                         self._publish(self.stream.tick(self.clock()), pubs)
-                changed = self._changed()  # always evaluated: it keeps the last signature
-                if changed or self.clock() >= next_health:
-                    self._publish_health(pubs["health"])
-                    next_health = self.clock() + 1.0 / self.config.health_rate_hz
+                    changed = self._changed()  # always evaluated: it keeps the last signature
+                    if changed or self.clock() >= next_health:
+                        self._publish_health(pubs["health"])
+                        next_health = self.clock() + 1.0 / self.config.health_rate_hz
         finally:
             for subscriber in subscribers:
                 subscriber.undeclare()
-            while not self._samples.empty():
-                self._process(self._samples.get_nowait(), pubs)
-            self._publish(self.stream.flush(), pubs)
-            self._publish_health(pubs["health"], final=True)
+            with self._lock:  # after any callback still running
+                self._publish(self.stream.flush(), pubs)
+                self._publish_health(pubs["health"], final=True)
             time.sleep(_LINGER_S)
             token.undeclare()
             for declared in (*queryables, *pubs.values()):
@@ -411,7 +422,7 @@ class Daemon:
             "counters": {"samples": self.counters["samples"], "lines": counts.lines,
                          "json_messages": counts.json_messages, "states": self.counters["states"],
                          "nmea_out": self.counters["nmea_out"], "health": self.counters["health"],
-                         "queue": self._samples.qsize()},
+                         "internal_errors": self.counters["internal_errors"]},
             "latency_ms": _percentiles_ms(self._latency_s), "uptime_s": now - self._started})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
