@@ -363,7 +363,9 @@ def _drive(daemon, port: int, events, latency_s: float, rate: float, soak_s: flo
 
 def _bench_figures(sent, received, rss_mb: list[float], rate: float, soak_s: float) -> dict:
     """Latency per state: its arrival minus the sending of the first line whose horizon (measurement time
-    minus the 0.5 s fusion delay) reaches it; grid gaps and duplicates of the states; RSS during the soak."""
+    minus the 0.5 s fusion delay) reaches it; grid gaps and duplicates of the states; RSS during the soak.
+    The first state is left out of the latency: it is emitted at initialisation, when the filter first has a
+    position and a heading, not when the horizon reaches it."""
     import numpy as np
 
     delay_s = 0.5
@@ -373,6 +375,7 @@ def _bench_figures(sent, received, rss_mb: list[float], rate: float, soak_s: flo
     t_states = np.array([t for _, t in received])
     trigger = np.searchsorted(horizon, t_states - 1e-6)  # first sample whose horizon reaches the state
     ok = trigger < len(sent)
+    ok[:1] = False  # the initialisation (docstring)
     latency = {}
     for name, mask in (("latency_1x", phase[np.minimum(trigger, len(sent) - 1)] & ok),
                        (f"latency_{rate:g}x", ~phase[np.minimum(trigger, len(sent) - 1)] & ok)):

@@ -300,7 +300,9 @@ class Daemon:
         prefix, s = self.config.prefix, self.session
         # REMOTE: its own subscription nmea/* must not receive nmea/out (that would re-enter the callback lock)
         block = dict(congestion_control=zenoh.CongestionControl.BLOCK, allowed_destination=zenoh.Locality.REMOTE)
-        pubs = self._pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
+        # express: the state goes out at once instead of waiting in a batch (latency, module docstring)
+        pubs = self._pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON,
+                                                          express=True, **block),
                 "health": s.declare_publisher(health_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "nmea": s.declare_publisher(nmea_out_key(prefix), encoding=zenoh.Encoding.TEXT_PLAIN, **block)}
         queryables = [s.declare_queryable(state_key(prefix), self._on_query(lambda: self._latest_state,
