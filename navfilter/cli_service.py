@@ -328,8 +328,9 @@ def _drive(daemon, port: int, events, latency_s: float, rate: float, soak_s: flo
     threading.Thread(target=lambda: [None for _ in daemon.stderr], daemon=True).start()
     received, health, nmea_out = [], {}, []
     with open_session(loopback_config("client", connect_port=port)) as session:
-        session.declare_subscriber(f"{prefix}/state", lambda s: received.append(
-            (time.monotonic(), json.loads(s.payload.to_bytes())["t"])))
+        # the arrival time is taken in zenoh's receiving thread (indirect=False), not after a hand-over
+        session.declare_subscriber(f"{prefix}/state", zenoh.handlers.Callback(lambda s: received.append(
+            (time.monotonic(), json.loads(s.payload.to_bytes())["t"])), indirect=False))
         session.declare_subscriber(f"{prefix}/health", lambda s: health.update(json.loads(s.payload.to_bytes())))
         session.declare_subscriber(f"{prefix}/nmea/out", nmea_out.append)
         pubs = {src: session.declare_publisher(nmea_key(prefix, src), congestion_control=zenoh.CongestionControl.BLOCK)

@@ -302,14 +302,18 @@ class Daemon:
         block = dict(congestion_control=zenoh.CongestionControl.BLOCK, allowed_destination=zenoh.Locality.REMOTE)
         # express: the state goes out at once instead of waiting in a batch (latency, module docstring)
         pubs = self._pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON,
-                                                          express=True, **block),
+                                                          **block),
                 "health": s.declare_publisher(health_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "nmea": s.declare_publisher(nmea_out_key(prefix), encoding=zenoh.Encoding.TEXT_PLAIN, **block)}
         queryables = [s.declare_queryable(state_key(prefix), self._on_query(lambda: self._latest_state,
                                                                             state_key(prefix))),
                       s.declare_queryable(config_key(prefix), self._on_query(lambda: self._config_json,
                                                                              config_key(prefix)))]
-        subscribers = [s.declare_subscriber(f"{prefix}/{channel}/*", self._on_sample) for channel in (NMEA, JSON)]
+        # indirect=False: the callback runs in zenoh's receiving thread, so a slow step back-pressures the
+        # sender over TCP; the default (a hand-over to a Python thread) drops samples when the callback lags
+        subscribers = [s.declare_subscriber(f"{prefix}/{channel}/*",
+                                            zenoh.handlers.Callback(self._on_sample, indirect=False))
+                       for channel in (NMEA, JSON)]
         token = s.liveliness().declare_token(alive_key(prefix, NODE))
         self.log("info", "ready", prefix=prefix, clock=self.config.clock, config=self.config.source)
         if on_ready is not None:
