@@ -161,8 +161,10 @@ def record(session: zenoh.Session, prefix: str, out_path: str | Path, stop_event
     trial_metadata = {"recorder": "navfilter.adapters.zenoh", "prefix": prefix, **(metadata or {})}
     with TrialLogWriter(out_path, trial_metadata) as log:
         writer = _SampleWriter(log, prefix, stats)
-        subscriber = session.declare_subscriber(
-            all_keys(prefix), lambda sample: samples.put((clock(), str(sample.key_expr), sample.payload.to_bytes())))
+        # indirect=False: enqueued in zenoh's receiving thread; the default hand-over to a Python thread
+        # can drop samples when that thread lags (seen with a slow daemon callback under load)
+        subscriber = session.declare_subscriber(all_keys(prefix), zenoh.handlers.Callback(
+            lambda sample: samples.put((clock(), str(sample.key_expr), sample.payload.to_bytes())), indirect=False))
         token = session.liveliness().declare_token(alive_key(prefix, node))
         try:
             next_flush = time.monotonic() + flush_every_s
