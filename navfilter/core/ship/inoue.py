@@ -92,6 +92,11 @@ def rudder_inflow(params: ShipParams, u: float, v: float, r: float, thrust_n: fl
 
 def derivative(params: ShipParams, x, inputs, current_ne=_ZERO_ENV, tau_ext=_ZERO_TAU) -> np.ndarray:
     """dx/dt of the adapted Inoue model, eq. 2.2.17, with roll and current kinematics."""
+    return np.array(derivative_terms(params, x, inputs, current_ne, tau_ext))
+
+
+def derivative_terms(params: ShipParams, x, inputs, current_ne=_ZERO_ENV, tau_ext=_ZERO_TAU) -> tuple:
+    """:func:`derivative` as a tuple of floats (the filter assembles its own state vector from it)."""
     h, rd = params.hull, params.rudder
     heading, u, v, r, phi, p = x[2], x[3], x[4], x[5], x[6], x[7]
     delta, rps, pitch, torque = inputs[0], inputs[1], inputs[2], inputs[3]
@@ -113,11 +118,7 @@ def derivative(params: ShipParams, x, inputs, current_ne=_ZERO_ENV, tau_ext=_ZER
     heel_ss = -params.roll.heel_arm_m * u * r / (GRAVITY_MPS2 * params.roll.metacentric_height_m)
     dp = -2.0 * params.roll.damping_ratio * w_roll * p - w_roll * w_roll * (phi - heel_ss)
     ch, sh = math.cos(heading), math.sin(heading)
-    return np.array([
-        u * ch - v * sh + current_ne[0],
-        u * sh + v * ch + current_ne[1],
-        r, du, dv, dr, p, dp,
-    ])
+    return (u * ch - v * sh + current_ne[0], u * sh + v * ch + current_ne[1], r, du, dv, dr, p, dp)
 
 
 def _sign(x: float) -> float:
@@ -127,88 +128,108 @@ def _sign(x: float) -> float:
 def jacobians(params: ShipParams, x, inputs, current_ne=_ZERO_ENV, tau_ext=_ZERO_TAU):
     """Analytic (df/dx, df/du) of :func:`derivative`, shapes (8, 8) and (8, 4).
 
-    Gradients are carried with respect to z = [u, v, r, phi, delta, n, P, Q].
+    Gradients are carried with respect to z = [u, v, r, phi, delta, n, P, Q], one scalar per
+    component that can be non-zero (``g_<quantity>_<z>``; a component left out is identically
+    zero): the same products and sums, in the same order, as the vector form of forward-mode
+    differentiation, without its zero terms.
     """
     h, rd, pr = params.hull, params.rudder, params.propulsion
     heading, u, v, r, phi = x[2], x[3], x[4], x[5], x[6]
     delta, rps, pitch, torque = inputs[0], inputs[1], inputs[2], inputs[3]
-    e = np.eye(8)
-    du_, dv_, dr_, dphi_, ddelta_, dn_, dP_, dQ_ = e
 
     speed = math.sqrt(u * u + v * v + h.speed_floor_mps**2)
-    g_speed = (u * du_ + v * dv_) / speed
+    gs_u, gs_v = u / speed, v / speed
 
-    # propulsion X_P and thrust per propeller
+    # propulsion X_P and thrust per propeller: gradients in (u, n, P, Q)
     if pr.model == "I":
         x_p = pr.c_u5 * rps * abs(rps) + pr.c_u6 * (1.0 - pr.wake_fraction) * u * abs(rps)
-        g_xp = (pr.c_u6 * (1.0 - pr.wake_fraction) * abs(rps) * du_
-                + (2.0 * pr.c_u5 * abs(rps) + pr.c_u6 * (1.0 - pr.wake_fraction) * u * _sign(rps)) * dn_)
+        gxp = (pr.c_u6 * (1.0 - pr.wake_fraction) * abs(rps),
+               2.0 * pr.c_u5 * abs(rps) + pr.c_u6 * (1.0 - pr.wake_fraction) * u * _sign(rps), 0.0, 0.0)
     else:
         c_pitch = pr.c_u5 + pr.c_u6 * pitch + pr.c_u7 * pitch * pitch
         x_p = c_pitch * torque
-        g_xp = (pr.c_u6 + 2.0 * pr.c_u7 * pitch) * torque * dP_ + c_pitch * dQ_
+        gxp = (0.0, 0.0, (pr.c_u6 + 2.0 * pr.c_u7 * pitch) * torque, c_pitch)
     k_thrust = h.surge_mass_kg / ((1.0 - pr.thrust_deduction) * pr.count)
     thrust = k_thrust * x_p
-    g_thrust = k_thrust * g_xp if thrust > 0.0 else np.zeros(8)
+    gth = tuple(k_thrust * g for g in gxp) if thrust > 0.0 else (0.0, 0.0, 0.0, 0.0)
 
-    # rudder inflow u_R, v_R, V_R and F = V_R^2 sin(alpha_R)
+    # rudder inflow u_R (gradients in u, n, P, Q), v_R (in v, r), V_R and F = V_R^2 sin(alpha_R)
     u_p = u * (1.0 - pr.wake_fraction)
-    g_up = (1.0 - pr.wake_fraction) * du_
+    gup_u = 1.0 - pr.wake_fraction
     c_s = 8.0 / (math.pi * h.water_density_kg_m3 * pr.diameter_m**2)
     s = u_p * u_p + c_s * max(thrust, 0.0)
     u_inf = math.sqrt(s)
-    g_uinf = (2.0 * u_p * g_up + c_s * g_thrust) / (2.0 * u_inf) if u_inf > 0.0 else np.zeros(8)
+    if u_inf > 0.0:
+        guinf = ((2.0 * u_p * gup_u + c_s * gth[0]) / (2.0 * u_inf),) + tuple(
+            c_s * g / (2.0 * u_inf) for g in gth[1:])
+    else:
+        guinf = (0.0, 0.0, 0.0, 0.0)
     a = u_p + rd.slipstream_factor * (u_inf - u_p)
-    g_a = (1.0 - rd.slipstream_factor) * g_up + rd.slipstream_factor * g_uinf
+    ga = ((1.0 - rd.slipstream_factor) * gup_u + rd.slipstream_factor * guinf[0],) + tuple(
+        rd.slipstream_factor * g for g in guinf[1:])
     eta = rd.propeller_coverage
     gg = eta * a * a + (1.0 - eta) * u_p * u_p + 1e-12
     u_r = rd.wake_ratio * math.sqrt(gg)
-    g_ur = rd.wake_ratio * (eta * a * g_a + (1.0 - eta) * u_p * g_up) / math.sqrt(gg)
+    root = math.sqrt(gg)
+    gur = (rd.wake_ratio * (eta * a * ga[0] + (1.0 - eta) * u_p * gup_u) / root,) + tuple(
+        rd.wake_ratio * (eta * a * g) / root for g in ga[1:])
     v_r = -rd.flow_straightening * (v + rd.lever_m * r)
-    g_vr = -rd.flow_straightening * (dv_ + rd.lever_m * dr_)
+    gvr_v, gvr_r = -rd.flow_straightening, -rd.flow_straightening * rd.lever_m
     v_rud = math.sqrt(u_r * u_r + v_r * v_r)
-    g_vrud = (u_r * g_ur + v_r * g_vr) / v_rud if v_rud > 0.0 else np.zeros(8)
+    if v_rud > 0.0:
+        gvrud = tuple(u_r * g / v_rud for g in gur)  # (u, n, P, Q)
+        gvrud_v, gvrud_r = v_r * gvr_v / v_rud, v_r * gvr_r / v_rud
+    else:
+        gvrud, gvrud_v, gvrud_r = (0.0, 0.0, 0.0, 0.0), 0.0, 0.0
     sd, cd = math.sin(delta), math.cos(delta)
     inner = u_r * sd - v_r * cd
-    g_inner = g_ur * sd - g_vr * cd + (u_r * cd + v_r * sd) * ddelta_
     f_r = v_rud * inner
-    g_f = g_vrud * inner + v_rud * g_inner
+    # g_F = g_VR inner + V_R g_inner, g_inner = g_uR sin(delta) - g_vR cos(delta) + (u_R cos + v_R sin) e_delta
+    gf = tuple(gv * inner + v_rud * (g * sd) for gv, g in zip(gvrud, gur))  # (u, n, P, Q)
+    gf_u, gf_n, gf_p, gf_q = gf
+    gf_v = gvrud_v * inner + v_rud * -(gvr_v * cd)
+    gf_r = gvrud_r * inner + v_rud * -(gvr_r * cd)
+    gf_d = v_rud * (u_r * cd + v_r * sd)
 
-    # surge, sway, yaw (eq. 2.2.17)
-    g_du = (h.c_u1 * (r * dv_ + v * dr_) + (h.c_u2 + 2.0 * h.c_u3 * abs(u) + 3.0 * h.c_u4 * u * u) * du_
-            + g_xp + rd.c_u8 * (g_f * sd + f_r * cd * ddelta_))
+    # surge, sway, yaw (eq. 2.2.17): rows over (u, v, r, phi), columns of df/du over (delta, n, P, Q)
+    k_u = h.c_u2 + 2.0 * h.c_u3 * abs(u) + 3.0 * h.c_u4 * u * u
+    du_row = (k_u + gxp[0] + rd.c_u8 * (gf_u * sd), h.c_u1 * r + rd.c_u8 * (gf_v * sd),
+              h.c_u1 * v + rd.c_u8 * (gf_r * sd), 0.0)
+    du_in = (rd.c_u8 * (gf_d * sd + f_r * cd), gxp[1] + rd.c_u8 * (gf_n * sd), gxp[2] + rd.c_u8 * (gf_p * sd),
+             gxp[3] + rd.c_u8 * (gf_q * sd))
     ratio = h.surge_mass_kg / h.sway_mass_kg
-    g_dv = (-ratio * (r * du_ + u * dr_)
-            + h.c_v1 * (speed * dv_ + v * g_speed) + h.c_v2 * (speed * dr_ + r * g_speed)
-            + 2.0 * h.c_v3 * abs(v) * dv_ + h.c_v4 * (abs(r) * dv_ + v * _sign(r) * dr_)
-            + 2.0 * h.c_v5 * abs(r) * dr_ + rd.c_v6 * (g_f * cd - f_r * sd * ddelta_))
-    g_dr = (h.c_r1 * (speed * dv_ + v * g_speed) + h.c_r2 * (speed * dr_ + r * g_speed)
-            + h.c_r3 * ((2.0 * v * r * dv_ + v * v * dr_) / speed - v * v * r * g_speed / speed**2)
-            + h.c_r4 * ((r * r * dv_ + 2.0 * v * r * dr_) / speed - v * r * r * g_speed / speed**2)
-            + 2.0 * h.c_r5 * abs(r) * dr_
-            + h.c_r6 * (speed**2 * dphi_ + 2.0 * phi * speed * g_speed)
-            + h.c_r7 * (v * speed * dphi_ + phi * speed * dv_ + phi * v * g_speed)
-            + h.c_r8 * (_sign(phi) * r * speed * dphi_ + abs(phi) * speed * dr_ + abs(phi) * r * g_speed)
-            + rd.c_r9 * (g_f * cd - f_r * sd * ddelta_))
+    dv_row = (-ratio * r + h.c_v1 * (v * gs_u) + h.c_v2 * (r * gs_u) + rd.c_v6 * (gf_u * cd),
+              h.c_v1 * (speed + v * gs_v) + h.c_v2 * (r * gs_v) + 2.0 * h.c_v3 * abs(v) + h.c_v4 * abs(r)
+              + rd.c_v6 * (gf_v * cd),
+              -ratio * u + h.c_v2 * speed + h.c_v4 * (v * _sign(r)) + 2.0 * h.c_v5 * abs(r) + rd.c_v6 * (gf_r * cd),
+              0.0)
+    dv_in = (rd.c_v6 * (gf_d * cd - f_r * sd), rd.c_v6 * (gf_n * cd), rd.c_v6 * (gf_p * cd), rd.c_v6 * (gf_q * cd))
+    dr_row = (h.c_r1 * (v * gs_u) + h.c_r2 * (r * gs_u) + h.c_r3 * -(v * v * r * gs_u / speed**2)
+              + h.c_r4 * -(v * r * r * gs_u / speed**2) + h.c_r6 * (2.0 * phi * speed * gs_u)
+              + h.c_r7 * (phi * v * gs_u) + h.c_r8 * (abs(phi) * r * gs_u) + rd.c_r9 * (gf_u * cd),
+              h.c_r1 * (speed + v * gs_v) + h.c_r2 * (r * gs_v)
+              + h.c_r3 * ((2.0 * v * r) / speed - v * v * r * gs_v / speed**2)
+              + h.c_r4 * ((r * r) / speed - v * r * r * gs_v / speed**2) + h.c_r6 * (2.0 * phi * speed * gs_v)
+              + h.c_r7 * (phi * speed + phi * v * gs_v) + h.c_r8 * (abs(phi) * r * gs_v) + rd.c_r9 * (gf_v * cd),
+              h.c_r2 * speed + h.c_r3 * ((v * v) / speed) + h.c_r4 * ((2.0 * v * r) / speed)
+              + 2.0 * h.c_r5 * abs(r) + h.c_r8 * (abs(phi) * speed) + rd.c_r9 * (gf_r * cd),
+              h.c_r6 * speed**2 + h.c_r7 * (v * speed) + h.c_r8 * (_sign(phi) * r * speed))
+    dr_in = (rd.c_r9 * (gf_d * cd - f_r * sd), rd.c_r9 * (gf_n * cd), rd.c_r9 * (gf_p * cd), rd.c_r9 * (gf_q * cd))
 
     w_roll = 2.0 * math.pi / params.roll.natural_period_s
     k_heel = -params.roll.heel_arm_m / (GRAVITY_MPS2 * params.roll.metacentric_height_m)
-
-    jx = np.zeros((N_STATE, N_STATE))
-    ju = np.zeros((N_STATE, N_INPUT))
     ch, sh = math.cos(heading), math.sin(heading)
-    S = ShipState
-    jx[S.NORTH, S.HEADING] = -u * sh - v * ch
-    jx[S.NORTH, S.U], jx[S.NORTH, S.V] = ch, -sh
-    jx[S.EAST, S.HEADING] = u * ch - v * sh
-    jx[S.EAST, S.U], jx[S.EAST, S.V] = sh, ch
-    jx[S.HEADING, S.R] = 1.0
-    jx[S.ROLL, S.ROLL_RATE] = 1.0
-    jx[S.ROLL_RATE, S.ROLL] = -w_roll**2
-    jx[S.ROLL_RATE, S.ROLL_RATE] = -2.0 * params.roll.damping_ratio * w_roll
-    jx[S.ROLL_RATE, S.U] = w_roll**2 * k_heel * r
-    jx[S.ROLL_RATE, S.R] = w_roll**2 * k_heel * u
-    for row, grad in ((S.U, g_du), (S.V, g_dv), (S.R, g_dr)):
-        jx[row, [S.U, S.V, S.R, S.ROLL]] = grad[:4]
-        ju[row, :] = grad[4:]
+    jx = np.array((
+        (0.0, 0.0, -u * sh - v * ch, ch, -sh, 0.0, 0.0, 0.0),
+        (0.0, 0.0, u * ch - v * sh, sh, ch, 0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0) + du_row + (0.0,),
+        (0.0, 0.0, 0.0) + dv_row + (0.0,),
+        (0.0, 0.0, 0.0) + dr_row + (0.0,),
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+        (0.0, 0.0, 0.0, w_roll**2 * k_heel * r, 0.0, w_roll**2 * k_heel * u, -w_roll**2,
+         -2.0 * params.roll.damping_ratio * w_roll),
+    ))
+    ju = np.zeros((N_STATE, N_INPUT))
+    ju[ShipState.U], ju[ShipState.V], ju[ShipState.R] = du_in, dv_in, dr_in
     return jx, ju
