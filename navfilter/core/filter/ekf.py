@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 from scipy.stats import chi2
 
 from navfilter.core.angles import wrap_pi
@@ -34,7 +35,18 @@ class Innovation:
 
 def all_finite(a: np.ndarray) -> bool:
     """True if no element is NaN or infinite (one reduction instead of an elementwise mask)."""
-    return math.isfinite(float(np.sum(a)))
+    return math.isfinite(np.add.reduce(a, axis=None))
+
+
+_EYE: dict[int, np.ndarray] = {}
+
+
+def _eye(n: int) -> np.ndarray:
+    """The n x n identity, built once (read only)."""
+    if n not in _EYE:
+        _EYE[n] = np.eye(n)
+        _EYE[n].flags.writeable = False
+    return _EYE[n]
 
 
 def chi2_gate(dof: int, probability: float) -> float:
@@ -79,10 +91,16 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
         return x, p, Innovation(False, "non_finite", float("nan"), len(y), tuple(map(float, y)))
     pht = p @ hm.T
     s = hm @ pht + r
-    try:
-        np.linalg.cholesky(s)  # S must be positive definite
-        s_inv = np.linalg.inv(s)  # m <= 3: the explicit inverse is cheapest and exact enough
-    except np.linalg.LinAlgError:
+    # S must be positive definite (Cholesky succeeds); m <= 3: the explicit inverse is cheapest and exact
+    # enough. m = 1 is the common case: S > 0 is the Cholesky test and 1/S is what LAPACK's inverse gives.
+    if len(y) == 1:
+        positive, s_inv = s[0, 0] > 0.0, None
+        if positive:
+            s_inv = np.array([[1.0 / s[0, 0]]])
+    else:
+        positive = lapack.dpotrf(s, lower=1)[1] == 0
+        s_inv = np.linalg.inv(s) if positive else None
+    if not positive:
         return x, p, Innovation(False, "singular", float("nan"), len(y), tuple(map(float, y)))
     nis = float(y @ s_inv @ y)
     if gate is not None and nis > gate:
@@ -91,17 +109,18 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
     if len(frozen):
         k[list(frozen), :] = 0.0
     x = x + k @ y
-    i_kh = np.eye(len(x)) - k @ hm
+    i_kh = _eye(len(x)) - k @ hm
     p = i_kh @ p @ i_kh.T + k @ r @ k.T
     return x, 0.5 * (p + p.T), Innovation(True, "", nis, len(y), tuple(map(float, y)))
 
 
 def bound_covariance(p: np.ndarray, floor: np.ndarray, ceiling: np.ndarray) -> np.ndarray:
     """Clamp the variances into [floor, ceiling], scaling rows/columns so P stays positive semi-definite."""
-    d = np.diag(p).copy()
+    diagonal = p.diagonal()
+    if (diagonal >= floor).all() and (diagonal <= ceiling).all():
+        return p  # the usual case, decided without copies
+    d = diagonal.copy()
     target = np.clip(d, floor, ceiling)
-    if np.array_equal(target, d):
-        return p
     scale = np.sqrt(np.where(d > 0, target / np.maximum(d, 1e-300), 1.0))
     p = p * np.outer(scale, scale)
     bad = d <= 0
