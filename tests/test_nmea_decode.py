@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from navfilter.adapters.nmea0183 import encode
+from navfilter.adapters.nmea0183 import decode, encode
 from navfilter.adapters.nmea0183.decode import (NmeaError, Reason, Reading, TaggedLine, parse_line, parse_sentence,
                                                 parse_tss1, split_tag)
 from navfilter.core.angles import wrap_pi
@@ -287,6 +287,66 @@ def test_random_fields_with_valid_checksum_only_raise_nmea_error(address, fields
     _decode_or_reject(framed(",".join([address, *fields])))
     if address == "PASHR" and fields:
         _decode_or_reject(framed(",".join([address, "101010.00", *fields])))  # reaches pynmea2's ASHRATT
+
+
+def _outcome(line: str):
+    try:
+        tagged, reading = parse_line(line)
+    except NmeaError as error:
+        return "rejected", error.reason
+    return "decoded", tagged, reading
+
+
+def _outcome_through_pynmea2_parse(line: str):
+    """parse_line with every sentence handed to ``pynmea2.parse(check=True)`` itself, as before the direct
+    class dispatch (decode._pynmea2_fields) was added: the route that dispatch must agree with."""
+    direct = decode._pynmea2_fields
+    decode._pynmea2_fields = lambda text, address, fields: decode._pynmea2_parse_fields(
+        text, "PASHR" if address == "PASHR" else address[2:])
+    try:
+        return _outcome(line)
+    finally:
+        decode._pynmea2_fields = direct
+
+
+@pytest.mark.parametrize("body", [
+    "PASHR,HPR,122144.75,240.68,1.0,2.0,3.0,4.0", "PASHR,ATT,122144.75,240.68,T,,,,,,,2", "PASHR",
+    "PASHR,12214.75,240.68,T,,,,,,,2", "PASHR,122144.7543,240.68,T,,,,,,,2", "PAGGA,122144.75,5741.15,N,01153.17,E,1",
+    "GPGGA", "GPGGA,", "GPHDT,12.5,T", "gpHDT,12.5,T", "GPTHS,12.5,A", "CCGPQ,GGA", "PASHR,122144.75,240.68,T,,,,,,,2"])
+def test_direct_pynmea2_dispatch_edge_cases(body):
+    for line in (framed(body), encode.with_tag("VR01", 1.7e9, framed(body))):
+        assert _outcome(line) == _outcome_through_pynmea2_parse(line)
+
+
+@FUZZ
+@given(st.sampled_from(_valid_lines()), st.lists(st.tuples(st.integers(0, 200), st.sampled_from("idr"),
+                                                           st.sampled_from(string.printable + ",*$\\-.PQ")),
+                                                 min_size=1, max_size=4), st.booleans())
+def test_direct_pynmea2_dispatch_accepts_and_rejects_as_pynmea2_parse(line, mutations, refix_checksum):
+    chars = list(line)
+    for position, operation, char in mutations:
+        index = position % (len(chars) + 1)
+        if operation == "i":
+            chars.insert(index, char)
+        elif chars and operation == "d":
+            del chars[min(index, len(chars) - 1)]
+        elif chars:
+            chars[min(index, len(chars) - 1)] = char
+    mutated = "".join(chars)
+    if refix_checksum and mutated.startswith("$") and "*" in mutated:
+        mutated = framed(mutated[1:mutated.rindex("*")])
+    assert _outcome(mutated) == _outcome_through_pynmea2_parse(mutated)
+
+
+@FUZZ
+@given(st.sampled_from(["GPGGA", "GPRMC", "GPVTG", "HEHDT", "HEROT", "VWVBW", "PASHR", "AGRSA", "ERRPM", "IIXDR",
+                        "PAGGA", "PGHDT", "GPGGQ", "GPXYZ", "ASHRA"]),
+       st.lists(field_text | st.sampled_from(["ATT", "HPR", "101010.00", "101010.123", ""]), max_size=14),
+       st.booleans())
+def test_direct_pynmea2_dispatch_agrees_on_random_fields(address, fields, lowercase_checksum):
+    line = framed(",".join([address, *fields])) if fields else framed(address)
+    line = line[:-2] + line[-2:].lower() if lowercase_checksum else line
+    assert _outcome(line) == _outcome_through_pynmea2_parse(line)
 
 
 tss1_like = st.from_regex(r":[0-9A-Fa-f]{2}[0-9A-Fa-f ]{4} [ -][0-9]{4}[A-Za-z0-9][ -][0-9]{4} ?[ -][0-9]{4}",

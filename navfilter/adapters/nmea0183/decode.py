@@ -44,6 +44,8 @@ _TAG_PARAMETER = re.compile(r"([A-Za-z][A-Za-z0-9]*):([^*]*)", re.ASCII)
 _TSS1 = re.compile(r":([0-9A-F]{2})([0-9A-F]{4}) ([ -][0-9]{4})([A-Z])([ -][0-9]{4}) ([ -][0-9]{4})",
                    re.ASCII | re.IGNORECASE)
 _TORQUE_NAME = re.compile(r"SHAFT_TORQUE_([0-9]{1,2})", re.ASCII)
+_TAG_STAMP = re.compile(r"[0-9]{1,16}", re.ASCII)
+_HEX_PAIR = re.compile(r"[0-9A-Fa-f]{2}", re.ASCII)
 
 
 class Reason(str, Enum):
@@ -121,12 +123,13 @@ def split_tag(line: str) -> TaggedLine:
             raise NmeaError(Reason.BAD_TAG, f"TAG parameter {parameter!r} malformed or repeated")
         parameters[match[1]] = match[2]
     source, stamp = parameters.get("s"), parameters.get("c")
-    if source == "" or (stamp is not None and re.fullmatch(r"[0-9]{1,16}", stamp, re.ASCII) is None):
+    if source == "" or (stamp is not None and _TAG_STAMP.fullmatch(stamp) is None):
         raise NmeaError(Reason.BAD_TAG, "TAG s: must be non-empty and c: an unsigned integer")
     t_meas_s = None if stamp is None else (int(stamp) / 1000.0 if int(stamp) > TAG_MS_THRESHOLD else float(stamp))
-    if not text[end + 1 :].strip():
+    sentence = text[end + 1 :].strip()
+    if not sentence:
         raise NmeaError(Reason.EMPTY, "TAG block without a sentence")
-    return TaggedLine(source, t_meas_s, text[end + 1 :].strip())
+    return TaggedLine(source, t_meas_s, sentence)
 
 
 def parse_sentence(sentence: str) -> Reading:
@@ -136,7 +139,11 @@ def parse_sentence(sentence: str) -> Reading:
     truncated ``$HEHDT,27`` is never heading 27. Fields are then read as text at pynmea2's
     field positions and cast strictly (pynmea2 returns the raw string when its own cast
     fails). THS, absent from pynmea2 1.19, is read from the checked fields directly."""
-    text = _clean(sentence)
+    return _sentence(_clean(sentence))
+
+
+def _sentence(text: str) -> Reading:
+    """:func:`parse_sentence` of a line that already passed ``_clean``."""
     if text[0] != "$":
         reason = Reason.UNKNOWN_TYPE if text[0] == "!" else Reason.MALFORMED
         raise NmeaError(reason, "sentence must start with '$' ('!' AIS encapsulation is not decoded)")
@@ -144,7 +151,7 @@ def parse_sentence(sentence: str) -> Reading:
     if star < 0 or star == len(text) - 1:
         raise NmeaError(Reason.MISSING_CHECKSUM, "no '*hh' checksum")
     body, given = text[1:star], text[star + 1 :]
-    if re.fullmatch(r"[0-9A-Fa-f]{2}", given, re.ASCII) is None or any(char in body for char in "$!*\\"):
+    if _HEX_PAIR.fullmatch(given) is None or "$" in body or "!" in body or "*" in body or "\\" in body:
         raise NmeaError(Reason.MALFORMED, "checksum must be two hex digits, fields without reserved characters")
     if given.upper() != checksum(body):
         raise NmeaError(Reason.BAD_CHECKSUM, f"checksum {given!r} != {checksum(body)}")
@@ -158,7 +165,7 @@ def parse_sentence(sentence: str) -> Reading:
         raise NmeaError(Reason.UNKNOWN_TYPE if proprietary else Reason.MALFORMED, f"address {address!r}")
     if kind not in _DECODERS:
         raise NmeaError(Reason.UNKNOWN_TYPE, f"sentence type {kind!r} is not decoded")
-    msg = _Fields(fields, {"heading": 0, "mode": 1}) if kind == "THS" else _pynmea2_fields(text, kind)
+    msg = _Fields(fields, {"heading": 0, "mode": 1}) if kind == "THS" else _pynmea2_fields(text, address, fields)
     transducers = _transducers(msg) if kind == "XDR" else ()
     values = _xdr(transducers) if kind == "XDR" else _DECODERS[kind](msg)
     time_of_day_s = _time_of_day(msg.text("timestamp")) if msg.has("timestamp") else None
@@ -188,8 +195,8 @@ def parse_tss1(text: str) -> Reading:
 
 def parse_line(line: str) -> tuple[TaggedLine, Reading]:
     """One log line: optional TAG block (split_tag), then a TSS1 record (leading ``:``) or a sentence."""
-    tagged = split_tag(line)
-    reading = parse_tss1(tagged.sentence) if tagged.sentence.startswith(":") else parse_sentence(tagged.sentence)
+    tagged = split_tag(line)  # its sentence is cleaned text: parsed without a second _clean
+    reading = parse_tss1(tagged.sentence) if tagged.sentence.startswith(":") else _sentence(tagged.sentence)
     return tagged, reading
 
 
@@ -217,13 +224,15 @@ class _Fields:
         if _NUMBER.fullmatch(text) is None:
             non_finite = text.lower().lstrip("+-") in ("nan", "inf", "infinity")
             raise NmeaError(Reason.OUT_OF_RANGE if non_finite else Reason.MALFORMED, f"{name}={text!r}")
-        if not (math.isfinite(float(text)) and low <= float(text) <= high):
+        value = float(text)
+        if not (math.isfinite(value) and low <= value <= high):
             raise NmeaError(Reason.OUT_OF_RANGE, f"{name}={text!r} outside [{low}, {high}]")
-        return float(text) * scale
+        return value * scale
 
     def integer(self, name: str, low: int, high: int) -> int | None:
-        if self.text(name) != "" and _INTEGER.fullmatch(self.text(name)) is None:
-            raise NmeaError(Reason.MALFORMED, f"{name}={self.text(name)!r} is not an integer")
+        text = self.text(name)
+        if text != "" and _INTEGER.fullmatch(text) is None:
+            raise NmeaError(Reason.MALFORMED, f"{name}={text!r} is not an integer")
         value = self.number(name, low, high)
         return None if value is None else int(value)
 
@@ -262,9 +271,36 @@ def _clean(line) -> str:
     return text
 
 
-def _pynmea2_fields(text: str, kind: str) -> _Fields:
+def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
+    """The sentence's fields, addressed by the names of pynmea2's class for its type.
+
+    ``text`` has passed the checks of :func:`_sentence`: ``$``, the address (a talker address
+    not starting with P, or PASHR) before the first comma, fields without ``$!*\\``, one ``*``
+    and a matching two-digit checksum. For such text ``pynmea2.parse(text, check=True)``
+    is known to reach its class dispatch with exactly these fields (its regex framing and its
+    second checksum cannot fail), so that dispatch is called directly: the talker class's
+    constructor, or for PASHR the ``ASH`` constructor, which picks ``ASHRATT``. Anything else
+    (no comma, a talker address starting with P, a type pynmea2 lacks) goes through
+    ``pynmea2.parse`` itself.
+    ``tests/test_nmea_decode.py`` checks both routes agree on mutated and random lines."""
+    kind = "PASHR" if address == "PASHR" else address[2:]
+    talker_class = pynmea2.TalkerSentence.sentence_types.get(kind)
+    if fields and address[0] != "P" and talker_class is not None:
+        return _typed_fields(lambda: talker_class(address[:2], kind, fields), kind)
+    if fields and address == "PASHR":
+        ash = pynmea2.ProprietarySentence.sentence_types.get("ASH", pynmea2.ProprietarySentence)
+        return _typed_fields(lambda: ash("ASH", ["R", *fields]), kind)
+    return _pynmea2_parse_fields(text, kind)
+
+
+def _pynmea2_parse_fields(text: str, kind: str) -> _Fields:
+    """The fields as ``pynmea2.parse(text, check=True)`` finds them (any layout)."""
+    return _typed_fields(lambda: pynmea2.parse(text, check=True), kind)
+
+
+def _typed_fields(make, kind: str) -> _Fields:
     try:
-        msg = pynmea2.parse(text, check=True)
+        msg = make()
     except Exception as error:  # ParseError, but also IndexError etc. on odd layouts
         raise NmeaError(Reason.MALFORMED, f"pynmea2: {error}") from error
     if type(msg).__name__ != ("ASHRATT" if kind == "PASHR" else kind):
