@@ -218,7 +218,8 @@ class _Fields:
 
     def number(self, name: str | int, low: float = -math.inf, high: float = math.inf, scale: float = 1.0):
         """Decimal field within [low, high] in device units, times scale; None when sent empty."""
-        text = self.text(name)
+        index = name if isinstance(name, int) else self._names[name]  # text(name), inlined: the hottest call
+        text = self._data[index] if index < len(self._data) else ""
         if text == "":
             return None
         if _NUMBER.fullmatch(text) is None:
@@ -271,6 +272,9 @@ def _clean(line) -> str:
     return text
 
 
+_TALKER_INIT = pynmea2.TalkerSentence.__init__
+
+
 def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
     """The sentence's fields, addressed by the names of pynmea2's class for its type.
 
@@ -278,14 +282,17 @@ def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
     not starting with P, or PASHR) before the first comma, fields without ``$!*\\``, one ``*``
     and a matching two-digit checksum. For such text ``pynmea2.parse(text, check=True)``
     is known to reach its class dispatch with exactly these fields (its regex framing and its
-    second checksum cannot fail), so that dispatch is called directly: the talker class's
-    constructor, or for PASHR the ``ASH`` constructor, which picks ``ASHRATT``. Anything else
+    second checksum cannot fail), so that dispatch is done directly: the talker class for the
+    type (its fields as they are when it keeps pynmea2's plain constructor, which only stores
+    them), or for PASHR the ``ASH`` constructor, which picks ``ASHRATT``. Anything else
     (no comma, a talker address starting with P, a type pynmea2 lacks) goes through
     ``pynmea2.parse`` itself.
     ``tests/test_nmea_decode.py`` checks both routes agree on mutated and random lines."""
     kind = "PASHR" if address == "PASHR" else address[2:]
     talker_class = pynmea2.TalkerSentence.sentence_types.get(kind)
     if fields and address[0] != "P" and talker_class is not None:
+        if talker_class.__init__ is _TALKER_INIT and talker_class.__new__ is object.__new__:
+            return _Fields(list(fields), talker_class.name_to_idx)  # its constructor only keeps list(fields)
         return _typed_fields(lambda: talker_class(address[:2], kind, fields), kind)
     if fields and address == "PASHR":
         ash = pynmea2.ProprietarySentence.sentence_types.get("ASH", pynmea2.ProprietarySentence)
@@ -459,10 +466,12 @@ def _pashr(msg: _Fields) -> dict:
     attitude = _present({"heading_rad": msg.bearing("true_heading"), "roll_rad": msg.number("roll", -90, 90, _DEG),
                          "pitch_rad": msg.number("pitch", -90, 90, _DEG),
                          "heave_m": msg.number("heave", -99.99, 99.99, -1.0)})
-    quality = {f"{axis}_sigma_rad": msg.number(f"{axis}_accuracy", 0.0, math.inf, _DEG)
-               for axis in ("roll", "pitch", "heading")}
+    quality = {key: msg.number(name, 0.0, math.inf, _DEG) for key, name in _PASHR_SIGMAS}
     quality |= {"aiding": msg.integer("aiding_status", 0, 99), "imu_status": msg.integer("imu_status", 0, 99)}
     return attitude | {key: value for key, value in quality.items() if value is not None}
+
+
+_PASHR_SIGMAS = tuple((f"{axis}_sigma_rad", f"{axis}_accuracy") for axis in ("roll", "pitch", "heading"))
 
 
 def _rsa(msg: _Fields) -> dict:

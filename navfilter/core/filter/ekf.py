@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import lapack
@@ -49,6 +50,12 @@ def _eye(n: int) -> np.ndarray:
     return _EYE[n]
 
 
+@lru_cache(maxsize=64)
+def _rows(states: tuple) -> np.ndarray:
+    """Index array of a tuple of state indices (IntEnum members convert slowly, one by one)."""
+    return np.array(states, dtype=np.intp)
+
+
 def chi2_gate(dof: int, probability: float) -> float:
     """Threshold on NIS that a consistent measurement passes with the given probability."""
     return float(chi2.ppf(probability, dof))
@@ -63,7 +70,7 @@ def van_loan_discretise(a: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.nd
     """
     n = a.shape[0]
     ad = a * dt
-    f = np.eye(n) + ad + 0.5 * ad @ ad
+    f = _eye(n) + ad + 0.5 * ad @ ad
     aq = a @ qc
     aaq = a @ aq
     q = qc * dt + 0.5 * (aq + aq.T) * dt**2 + (aaq + aaq.T + 2.0 * aq @ a.T) * dt**3 / 6.0
@@ -107,7 +114,7 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
         return x, p, Innovation(False, "gate", nis, len(y), tuple(map(float, y)))
     k = pht @ s_inv  # K = P H^T S^-1
     if len(frozen):
-        k[list(frozen), :] = 0.0
+        k[_rows(tuple(frozen)), :] = 0.0
     x = x + k @ y
     i_kh = _eye(len(x)) - k @ hm
     p = i_kh @ p @ i_kh.T + k @ r @ k.T

@@ -130,7 +130,8 @@ class LiveStream:
             except UnicodeDecodeError:
                 self._reject(Rejected("not_ascii", "NMEA 0183 payload is not ASCII text"), fed)
                 return fed
-        for line in _LINE_BREAK.split(payload):
+        lines = _LINE_BREAK.split(payload) if "\r" in payload or "\n" in payload else (payload,)  # mostly one line
+        for line in lines:
             if line.strip():
                 self._line(line, source, t_arrival_s, fed)
         return fed
