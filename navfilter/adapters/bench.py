@@ -17,11 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from navfilter.adapters.mcap.trial_log import read_truth
-from navfilter.adapters.replay import Withhold, make_stream, metadata_datum, raw_samples, run_replay
+from navfilter.adapters.replay import (Withhold, json_measurement, make_stream, metadata_datum, nmea_line,
+                                       raw_samples, run_replay)
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship
 from navfilter.core import evaluation
 from navfilter.core.filter.navigator import FilterOptions
+from navfilter.core.filter.stream import JSON, Rejected
 from navfilter.core.sim import scenario
 
 
@@ -192,7 +194,27 @@ def bench_accuracy(runs: int = 20, out=print, parts=("accuracy", "outages", "fai
             _monte_carlo(tmp, out, runs)
 
 
+def _decode_only_s(samples) -> float:
+    """Seconds to decode the samples to measurements with the stream's own decoders, without the filter."""
+    wall = time.perf_counter()
+    for channel, source, payload, t_arrival_s in samples:
+        try:
+            if channel == JSON:
+                json_measurement(payload, source, math.nan)
+                continue
+            for line in payload.splitlines():
+                if line.strip():
+                    nmea_line(line).to_measurements(source, t_arrival_s, t_arrival_s)
+        except Rejected:
+            pass
+    return time.perf_counter() - wall
+
+
 def bench_speed(duration_s: float = 3600.0, out=print) -> None:
+    """Replay throughput of a full-suite Zeefakkel survey through ``LiveStream.feed`` (the daemon's path), the
+    per-sentence latency, and the split of the time between decoding and the filter: the decode-only time is
+    measured in a second pass over the same samples; the filter's share (push, fusion, prediction, outputs and
+    the stream's book-keeping) is the rest."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         wall = time.perf_counter()
@@ -210,8 +232,13 @@ def bench_speed(duration_s: float = 3600.0, out=print) -> None:
             latencies[i] = time.perf_counter() - t0
         total = time.perf_counter() - wall
         stream.flush()
+        decode = _decode_only_s(samples)
         out(f"replay of a {duration_s:.0f} s full-suite trial (decode + filter, one code path with the daemon): "
             f"{len(samples)} sentences in {total:.1f} s = {len(samples) / total:.0f} sentences/s, "
             f"{duration_s / total:.0f}x real time")
+        out(f"  split: decode {decode:.2f} s ({decode / len(samples) * 1e6:.1f} us/sentence, "
+            f"{100 * decode / total:.0f} %; alone {duration_s / decode:.0f}x real time), filter and stream "
+            f"{total - decode:.2f} s ({(total - decode) / duration_s * 1e3:.2f} ms per trial second, "
+            f"{100 * (total - decode) / total:.0f} %)")
         out(f"  per-sentence latency (decode, push, fuse up to the horizon): p50 {np.percentile(latencies, 50) * 1e6:.0f} us,"
             f" p99 {np.percentile(latencies, 99) * 1e6:.0f} us, max {latencies.max() * 1e3:.1f} ms")
