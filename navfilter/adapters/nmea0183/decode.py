@@ -125,11 +125,16 @@ def split_tag(line: str) -> TaggedLine:
     source, stamp = parameters.get("s"), parameters.get("c")
     if source == "" or (stamp is not None and _TAG_STAMP.fullmatch(stamp) is None):
         raise NmeaError(Reason.BAD_TAG, "TAG s: must be non-empty and c: an unsigned integer")
-    t_meas_s = None if stamp is None else (int(stamp) / 1000.0 if int(stamp) > TAG_MS_THRESHOLD else float(stamp))
+    t_meas_s = None if stamp is None else _tag_time_s(int(stamp))
     sentence = text[end + 1 :].strip()
     if not sentence:
         raise NmeaError(Reason.EMPTY, "TAG block without a sentence")
     return TaggedLine(source, t_meas_s, sentence)
+
+
+def _tag_time_s(stamp: int) -> float:
+    """TAG ``c:`` in seconds: milliseconds above TAG_MS_THRESHOLD, else seconds."""
+    return stamp / 1000.0 if stamp > TAG_MS_THRESHOLD else float(stamp)
 
 
 def parse_sentence(sentence: str) -> Reading:
@@ -331,9 +336,10 @@ def _time_of_day(text: str) -> float | None:
     match = _HHMMSS.fullmatch(text)
     if match is None:
         raise NmeaError(Reason.MALFORMED, f"time {text!r} is not hhmmss.ss")
-    if int(match[1]) > 23 or int(match[2]) > 59 or float(match[3]) >= 61.0:
+    hours, minutes, seconds = int(match[1]), int(match[2]), float(match[3])
+    if hours > 23 or minutes > 59 or seconds >= 61.0:
         raise NmeaError(Reason.OUT_OF_RANGE, f"time {text!r}")
-    return int(match[1]) * 3600.0 + int(match[2]) * 60.0 + float(match[3])
+    return hours * 3600.0 + minutes * 60.0 + seconds
 
 
 def _date(msg: _Fields, kind: str) -> datetime.date | None:

@@ -151,7 +151,7 @@ def jacobians(params: ShipParams, x, inputs, current_ne=_ZERO_ENV, tau_ext=_ZERO
         gxp = (0.0, 0.0, (pr.c_u6 + 2.0 * pr.c_u7 * pitch) * torque, c_pitch)
     k_thrust = h.surge_mass_kg / ((1.0 - pr.thrust_deduction) * pr.count)
     thrust = k_thrust * x_p
-    gth = tuple(k_thrust * g for g in gxp) if thrust > 0.0 else (0.0, 0.0, 0.0, 0.0)
+    gth = [k_thrust * g for g in gxp] if thrust > 0.0 else [0.0, 0.0, 0.0, 0.0]
 
     # rudder inflow u_R (gradients in u, n, P, Q), v_R (in v, r), V_R and F = V_R^2 sin(alpha_R)
     u_p = u * (1.0 - pr.wake_fraction)
@@ -160,33 +160,31 @@ def jacobians(params: ShipParams, x, inputs, current_ne=_ZERO_ENV, tau_ext=_ZERO
     s = u_p * u_p + c_s * max(thrust, 0.0)
     u_inf = math.sqrt(s)
     if u_inf > 0.0:
-        guinf = ((2.0 * u_p * gup_u + c_s * gth[0]) / (2.0 * u_inf),) + tuple(
-            c_s * g / (2.0 * u_inf) for g in gth[1:])
+        guinf = [(2.0 * u_p * gup_u + c_s * gth[0]) / (2.0 * u_inf)] + [c_s * g / (2.0 * u_inf) for g in gth[1:]]
     else:
-        guinf = (0.0, 0.0, 0.0, 0.0)
+        guinf = [0.0, 0.0, 0.0, 0.0]
     a = u_p + rd.slipstream_factor * (u_inf - u_p)
-    ga = ((1.0 - rd.slipstream_factor) * gup_u + rd.slipstream_factor * guinf[0],) + tuple(
-        rd.slipstream_factor * g for g in guinf[1:])
+    ga = [(1.0 - rd.slipstream_factor) * gup_u + rd.slipstream_factor * guinf[0]] + [
+        rd.slipstream_factor * g for g in guinf[1:]]
     eta = rd.propeller_coverage
     gg = eta * a * a + (1.0 - eta) * u_p * u_p + 1e-12
-    u_r = rd.wake_ratio * math.sqrt(gg)
     root = math.sqrt(gg)
-    gur = (rd.wake_ratio * (eta * a * ga[0] + (1.0 - eta) * u_p * gup_u) / root,) + tuple(
-        rd.wake_ratio * (eta * a * g) / root for g in ga[1:])
+    u_r = rd.wake_ratio * root
+    gur = [rd.wake_ratio * (eta * a * ga[0] + (1.0 - eta) * u_p * gup_u) / root] + [
+        rd.wake_ratio * (eta * a * g) / root for g in ga[1:]]
     v_r = -rd.flow_straightening * (v + rd.lever_m * r)
     gvr_v, gvr_r = -rd.flow_straightening, -rd.flow_straightening * rd.lever_m
     v_rud = math.sqrt(u_r * u_r + v_r * v_r)
     if v_rud > 0.0:
-        gvrud = tuple(u_r * g / v_rud for g in gur)  # (u, n, P, Q)
+        gvrud = [u_r * g / v_rud for g in gur]  # (u, n, P, Q)
         gvrud_v, gvrud_r = v_r * gvr_v / v_rud, v_r * gvr_r / v_rud
     else:
-        gvrud, gvrud_v, gvrud_r = (0.0, 0.0, 0.0, 0.0), 0.0, 0.0
+        gvrud, gvrud_v, gvrud_r = [0.0, 0.0, 0.0, 0.0], 0.0, 0.0
     sd, cd = math.sin(delta), math.cos(delta)
     inner = u_r * sd - v_r * cd
     f_r = v_rud * inner
     # g_F = g_VR inner + V_R g_inner, g_inner = g_uR sin(delta) - g_vR cos(delta) + (u_R cos + v_R sin) e_delta
-    gf = tuple(gv * inner + v_rud * (g * sd) for gv, g in zip(gvrud, gur))  # (u, n, P, Q)
-    gf_u, gf_n, gf_p, gf_q = gf
+    gf_u, gf_n, gf_p, gf_q = [gv * inner + v_rud * (g * sd) for gv, g in zip(gvrud, gur)]
     gf_v = gvrud_v * inner + v_rud * -(gvr_v * cd)
     gf_r = gvrud_r * inner + v_rud * -(gvr_r * cd)
     gf_d = v_rud * (u_r * cd + v_r * sd)
