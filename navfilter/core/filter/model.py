@@ -60,9 +60,6 @@ class S(IntEnum):
 
 
 N_STATES = len(S)
-# plain ints for the hot paths (an IntEnum member lookup costs ~10x an int)
-(_NORTH, _EAST, _HEADING, _U, _V, _R, _CURRENT_N, _CURRENT_E, _GPS_BIAS_N, _GPS_BIAS_E, _GYRO_BIAS, _GYRO_LOOP,
- _GYRO_LOOP_RATE, _LOG_SCALE, _LOG_OFFSET_U, _LOG_OFFSET_V, _RUDDER_OFFSET, _FORCE_U, _FORCE_V, _FORCE_R) = range(N_STATES)
 STATE_GROUPS = {
     "position": (S.NORTH, S.EAST),
     "heading": (S.HEADING,),
@@ -152,17 +149,17 @@ class ProcessModel:
         Written on Python floats (``x.tolist()``): numpy scalar arithmetic costs several times more,
         and the operations are the same IEEE ones, so the result is the same to the bit."""
         xs = x.tolist()
-        (_, _, heading, u, v, r, current_n, current_e, bias_n, bias_e, _, _, _, _, _, _, _,
-         force_u, force_v, force_r) = xs
+        heading, u, v, r = xs[S.HEADING], xs[S.U], xs[S.V], xs[S.R]
+        current_n, current_e = xs[S.CURRENT_N], xs[S.CURRENT_E]
         ch, sh = math.cos(heading), math.sin(heading)
         if model_based:
             ship_x = (xs[0], xs[1], heading, u, v, r, inputs.roll_lf_rad, 0.0)
             ship_u = self.ship_inputs(xs, inputs)
             current = (current_n, current_e)
             d_north, d_east, d_heading, du, dv, dr, _, _ = inoue.derivative_terms(self.ship, ship_x, ship_u, current)
-            du += force_u
-            dv += force_v
-            dr += force_r
+            du += xs[S.FORCE_U]
+            dv += xs[S.FORCE_V]
+            dr += xs[S.FORCE_R]
         else:
             d_north = u * ch - v * sh + current_n
             d_east = u * sh + v * ch + current_e
@@ -172,36 +169,40 @@ class ProcessModel:
         # gyrocompass loop driven by the steady speed error of the northward ground speed
         v_north = u * ch - v * sh + current_n
         e_ss = gyrocompass.steady_speed_error_rad(v_north, self.lat_rad)
-        loop, loop_rate_dot = (self.loop @ x[_GYRO_LOOP:_GYRO_LOOP_RATE + 1]).tolist()
-        dx = np.array((d_north, d_east, d_heading, du, dv, dr, -inv_tau_c * current_n, -inv_tau_c * current_e,
-                       -self.gps_inv_tau * bias_n, -self.gps_inv_tau * bias_e, 0.0,
-                       loop, loop_rate_dot + self.loop_drive * e_ss,
-                       0.0, 0.0, 0.0, 0.0, -inv_tau_f * force_u, -inv_tau_f * force_v, -inv_tau_f * force_r))
+        loop, loop_rate_dot = (self.loop @ x[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1]).tolist()
+        dx = [0.0] * N_STATES  # the calibration states are random constants
+        dx[S.NORTH], dx[S.EAST], dx[S.HEADING], dx[S.U], dx[S.V], dx[S.R] = d_north, d_east, d_heading, du, dv, dr
+        dx[S.CURRENT_N], dx[S.CURRENT_E] = -inv_tau_c * current_n, -inv_tau_c * current_e
+        dx[S.GPS_BIAS_N], dx[S.GPS_BIAS_E] = -self.gps_inv_tau * xs[S.GPS_BIAS_N], -self.gps_inv_tau * xs[S.GPS_BIAS_E]
+        dx[S.GYRO_LOOP], dx[S.GYRO_LOOP_RATE] = loop, loop_rate_dot + self.loop_drive * e_ss
+        for i in (S.FORCE_U, S.FORCE_V, S.FORCE_R):
+            dx[i] = -inv_tau_f * xs[i]
+        dx = np.array(dx)
         if not with_jacobian:
             return dx, None
         a = np.zeros((N_STATES, N_STATES))
         if model_based:
             jx, ju = inoue.jacobians(self.ship, ship_x, ship_u, current)
             a[:6, :6] = jx[:6, :6]
-            a[:6, _RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
-            a[_U, _FORCE_U] = a[_V, _FORCE_V] = a[_R, _FORCE_R] = 1.0
+            a[:6, S.RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
+            a[S.U, S.FORCE_U] = a[S.V, S.FORCE_V] = a[S.R, S.FORCE_R] = 1.0
         else:
-            a[_NORTH, _HEADING] = -u * sh - v * ch
-            a[_NORTH, _U], a[_NORTH, _V] = ch, -sh
-            a[_EAST, _HEADING] = u * ch - v * sh
-            a[_EAST, _U], a[_EAST, _V] = sh, ch
-            a[_HEADING, _R] = 1.0
-        a[_NORTH, _CURRENT_N] = 1.0
-        a[_EAST, _CURRENT_E] = 1.0
-        a[_FORCE_U, _FORCE_U] = a[_FORCE_V, _FORCE_V] = a[_FORCE_R, _FORCE_R] = -inv_tau_f
-        a[_CURRENT_N, _CURRENT_N] = a[_CURRENT_E, _CURRENT_E] = -inv_tau_c
-        a[_GPS_BIAS_N, _GPS_BIAS_N] = a[_GPS_BIAS_E, _GPS_BIAS_E] = -self.gps_inv_tau
-        a[_GYRO_LOOP:_GYRO_LOOP_RATE + 1, _GYRO_LOOP:_GYRO_LOOP_RATE + 1] = self.loop
+            a[S.NORTH, S.HEADING] = -u * sh - v * ch
+            a[S.NORTH, S.U], a[S.NORTH, S.V] = ch, -sh
+            a[S.EAST, S.HEADING] = u * ch - v * sh
+            a[S.EAST, S.U], a[S.EAST, S.V] = sh, ch
+            a[S.HEADING, S.R] = 1.0
+        a[S.NORTH, S.CURRENT_N] = 1.0
+        a[S.EAST, S.CURRENT_E] = 1.0
+        a[S.FORCE_U, S.FORCE_U] = a[S.FORCE_V, S.FORCE_V] = a[S.FORCE_R, S.FORCE_R] = -inv_tau_f
+        a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -inv_tau_c
+        a[S.GPS_BIAS_N, S.GPS_BIAS_N] = a[S.GPS_BIAS_E, S.GPS_BIAS_E] = -self.gps_inv_tau
+        a[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1, S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = self.loop
         g = self.loop_drive * gyrocompass.speed_error_gradient(v_north, self.lat_rad)
-        a[_GYRO_LOOP_RATE, _HEADING] = g * (-u * sh - v * ch)
-        a[_GYRO_LOOP_RATE, _U] = g * ch
-        a[_GYRO_LOOP_RATE, _V] = -g * sh
-        a[_GYRO_LOOP_RATE, _CURRENT_N] = g
+        a[S.GYRO_LOOP_RATE, S.HEADING] = g * (-u * sh - v * ch)
+        a[S.GYRO_LOOP_RATE, S.U] = g * ch
+        a[S.GYRO_LOOP_RATE, S.V] = -g * sh
+        a[S.GYRO_LOOP_RATE, S.CURRENT_N] = g
         return dx, a
 
     def step_mean(self, x: np.ndarray, inputs: Inputs, model_based: bool, dt: float):
