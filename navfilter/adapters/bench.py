@@ -194,9 +194,9 @@ def bench_accuracy(runs: int = 20, out=print, parts=("accuracy", "outages", "fai
             _monte_carlo(tmp, out, runs)
 
 
-def _decode_only_s(samples) -> float:
-    """Seconds to decode the samples to measurements with the stream's own decoders, without the filter."""
-    wall = time.perf_counter()
+def _decode_only_s(samples) -> tuple[float, float]:
+    """(wall, CPU) seconds to decode the samples to measurements with the stream's own decoders, no filter."""
+    wall, cpu = time.perf_counter(), time.process_time()
     for channel, source, payload, t_arrival_s in samples:
         try:
             if channel == JSON:
@@ -207,14 +207,15 @@ def _decode_only_s(samples) -> float:
                     nmea_line(line).to_measurements(source, t_arrival_s, t_arrival_s)
         except Rejected:
             pass
-    return time.perf_counter() - wall
+    return time.perf_counter() - wall, time.process_time() - cpu
 
 
 def bench_speed(duration_s: float = 3600.0, out=print) -> None:
     """Replay throughput of a full-suite Zeefakkel survey through ``LiveStream.feed`` (the daemon's path), the
     per-sentence latency, and the split of the time between decoding and the filter: the decode-only time is
     measured in a second pass over the same samples; the filter's share (push, fusion, prediction, outputs and
-    the stream's book-keeping) is the rest."""
+    the stream's book-keeping) is the rest. CPU time is printed beside the wall time: on a shared machine the
+    process is descheduled now and then (a few ms each time, which also shows in the p99 latency)."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         wall = time.perf_counter()
@@ -225,20 +226,20 @@ def bench_speed(duration_s: float = 3600.0, out=print) -> None:
         samples = list(raw_samples(path))
         stream = make_stream(ship, suite, FilterOptions(), datum=metadata_datum(path))
         latencies = np.empty(len(samples))
-        wall = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         for i, sample in enumerate(samples):
             t0 = time.perf_counter()
             stream.feed(*sample)
             latencies[i] = time.perf_counter() - t0
-        total = time.perf_counter() - wall
+        total, total_cpu = time.perf_counter() - wall, time.process_time() - cpu
         stream.flush()
-        decode = _decode_only_s(samples)
+        decode, decode_cpu = _decode_only_s(samples)
         out(f"replay of a {duration_s:.0f} s full-suite trial (decode + filter, one code path with the daemon): "
             f"{len(samples)} sentences in {total:.1f} s = {len(samples) / total:.0f} sentences/s, "
-            f"{duration_s / total:.0f}x real time")
-        out(f"  split: decode {decode:.2f} s ({decode / len(samples) * 1e6:.1f} us/sentence, "
-            f"{100 * decode / total:.0f} %; alone {duration_s / decode:.0f}x real time), filter and stream "
-            f"{total - decode:.2f} s ({(total - decode) / duration_s * 1e3:.2f} ms per trial second, "
-            f"{100 * (total - decode) / total:.0f} %)")
+            f"{duration_s / total:.0f}x real time (CPU time {total_cpu:.1f} s: {duration_s / total_cpu:.0f}x)")
+        out(f"  split (CPU time): decode {decode_cpu:.2f} s ({decode_cpu / len(samples) * 1e6:.1f} us/sentence, "
+            f"{100 * decode_cpu / total_cpu:.0f} %; alone {duration_s / decode_cpu:.0f}x real time), filter and "
+            f"stream {total_cpu - decode_cpu:.2f} s ({(total_cpu - decode_cpu) / duration_s * 1e3:.2f} ms per trial "
+            f"second, {100 * (total_cpu - decode_cpu) / total_cpu:.0f} %); decode wall time {decode:.2f} s")
         out(f"  per-sentence latency (decode, push, fuse up to the horizon): p50 {np.percentile(latencies, 50) * 1e6:.0f} us,"
             f" p99 {np.percentile(latencies, 99) * 1e6:.0f} us, max {latencies.max() * 1e3:.1f} ms")
