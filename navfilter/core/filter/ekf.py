@@ -39,21 +39,20 @@ def all_finite(a: np.ndarray) -> bool:
     return math.isfinite(np.add.reduce(a, axis=None))
 
 
-_EYE: dict[int, np.ndarray] = {}
-
-
+@lru_cache(maxsize=8)
 def _eye(n: int) -> np.ndarray:
-    """The n x n identity, built once (read only)."""
-    if n not in _EYE:
-        _EYE[n] = np.eye(n)
-        _EYE[n].flags.writeable = False
-    return _EYE[n]
+    """The n x n identity, built once per size (read only: a memo of a pure function, not state)."""
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
 
 
 @lru_cache(maxsize=64)
 def _rows(states: tuple) -> np.ndarray:
-    """Index array of a tuple of state indices (IntEnum members convert slowly, one by one)."""
-    return np.array(states, dtype=np.intp)
+    """Index array of a tuple of state indices (IntEnum members convert slowly, one by one); read only."""
+    rows = np.array(states, dtype=np.intp)
+    rows.flags.writeable = False
+    return rows
 
 
 def chi2_gate(dof: int, probability: float) -> float:
