@@ -79,9 +79,10 @@ def _add_metrics(sub):
 
 def _add_bench(sub):
     p = sub.add_parser("bench", help="benchmarks that print figures")
-    p.add_argument("what", choices=["sim", "accuracy", "speed", "real"],
+    p.add_argument("what", choices=["sim", "accuracy", "speed", "real", "identify"],
                    help="sim: simulator speed on a 1-hour survey, full sensor suite; accuracy: filter accuracy, "
-                        "outages, failures, Monte-Carlo consistency; speed: replay throughput and latency; real: the five real logs, GPS withheld")
+                        "outages, failures, Monte-Carlo consistency; speed: replay throughput and latency; real: the five real logs, GPS withheld; identify: GPS outages "
+                        "with the identified against the true ship file")
     p.add_argument("--runs", type=int, default=20, help="Monte-Carlo runs (accuracy)")
     p.add_argument("--parts", default="accuracy,outages,failures,consistency", help="accuracy: which tables")
     p.add_argument("--ship", default="zeefakkel")
@@ -297,6 +298,11 @@ def cmd_bench(args) -> int:
         from navfilter.adapters.bench_real import bench_real
 
         bench_real()
+        return 0
+    if args.what == "identify":
+        from navfilter.adapters.bench_identify import bench_identify
+
+        bench_identify()
         return 0
     if args.what in ("accuracy", "speed"):
         from navfilter.adapters import bench

@@ -3,7 +3,7 @@
 ``from_particulars`` writes a complete first ship file from main particulars (the empirical route);
 ``identify`` reads trial MCAPs (NMEA sentences only, never the truth channel), runs Wulder's five
 steps (navfilter.core.sysid.identify) and writes the identified ship file plus a report
-(Markdown, JSON and PNG plots) when ``report_dir`` is given.
+(Markdown, JSON and PNG plots, navfilter.adapters.sysid_report) when ``report_dir`` is given.
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ from navfilter.core.ship.params import ShipParams, ship_from_mapping
 from navfilter.core.sysid import empirical
 from navfilter.core.sysid import identify as steps
 from navfilter.core.sysid.smoother import EMPTY, Installation, Series, TrialMeasurements, smooth_trial
+
+from .sysid_report import validation_figures, write_report
 
 Progress = Callable[[str, float], None]
 
@@ -277,167 +279,3 @@ def _identified_values(result: steps.Identification) -> tuple[dict[str, float], 
                     notes[name] = (f"identified, step {step.step} ({', '.join(step.trials)}): se {c.standard_error:.3g}"
                                    f"; template {c.reference:.6g}")
     return values, notes
-
-
-def validation_figures(result: steps.Identification) -> dict[str, dict[str, float]]:
-    """Per Williamson trial: end track error (m and /L), heading RMS, for identified and template models."""
-    length = result.params.length_m
-    figures = {}
-    for label, runs in result.validation.items():
-        row = {}
-        for model, run in runs.items():
-            row[f"{model}_end_track_error_m"] = run.end_track_error_m
-            row[f"{model}_end_track_error_L"] = run.end_track_error_m / length
-            row[f"{model}_max_track_error_m"] = float(run.track_error_m.max())
-            row[f"{model}_heading_rms_deg"] = math.degrees(run.heading_rms_rad)
-        row["track_improvement_factor"] = row["template_end_track_error_m"] / max(row["identified_end_track_error_m"],
-                                                                                  1e-9)
-        row["heading_improvement_factor"] = row["template_heading_rms_deg"] / max(row["identified_heading_rms_deg"],
-                                                                                  1e-9)
-        figures[label] = row
-    return figures
-
-
-# ---------------------------------------------------------------- report: Markdown, JSON, PNG
-
-
-def _coefficient_rows(result: steps.Identification) -> list[dict]:
-    rows = []
-    for step in result.steps:
-        for equation, fit in step.fits.items():
-            for name, c in fit.coefficients.items():
-                rows.append({"step": step.step, "equation": equation, "name": name, "template": c.reference,
-                             "value": c.value, "standard_error": c.standard_error, "identified": c.excited,
-                             "reason": c.reason, "vif": c.vif, "nuisance": " load " in name})
-    return rows
-
-
-def _fit_rows(result: steps.Identification) -> list[dict]:
-    return [{"step": step.step, "equation": eq, "residual_rms": fit.residual_rms, "signal_rms": fit.signal_rms,
-             "explained": fit.explained, "n_samples": fit.n_samples, "n_effective": fit.n_effective,
-             "condition_number": fit.condition_number} for step in result.steps for eq, fit in step.fits.items()]
-
-
-def _fmt(x: float, digits: int = 4) -> str:
-    return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}g}"
-
-
-def write_report(result: steps.Identification, trials: list[steps.TrialData], report_dir: Path,
-                 figures: dict[str, dict[str, float]]) -> dict[str, Path]:
-    """report.md, report.json and PNG plots (tracks and headings per trial, validation errors) in ``report_dir``."""
-    report_dir.mkdir(parents=True, exist_ok=True)
-    plots = _plots(result, report_dir)
-    rows = [r for r in _coefficient_rows(result) if not r["nuisance"]]
-    length = result.params.length_m
-    md = [f"# Identification of {result.params.name}", "",
-          f"{len(trials)} trials: " + ", ".join(f"{t.label} ({t.kind})" for t in trials) + ".", "",
-          "## Messages", ""] + [f"- {m}" for m in result.messages or ["none"]]
-    square = next((s for s in result.steps if s.step == 1), None)
-    md += ["", "## Step 1: current, log and rudder offset", ""]
-    if square is not None and square.values:
-        v = square.values
-        md += [f"- current north {_fmt(v.get('current_north'))} ± {_fmt(v.get('current_north_se'), 2)} m/s, east "
-               f"{_fmt(v.get('current_east'))} ± {_fmt(v.get('current_east_se'), 2)} m/s "
-               f"({math.hypot(*result.current_ne_mps):.3f} m/s toward "
-               f"{math.degrees(math.atan2(result.current_ne_mps[1], result.current_ne_mps[0])) % 360:.1f}°)",
-               f"- log offset u {_fmt(v.get('log_offset_u'))} m/s, v {_fmt(v.get('log_offset_v'))} m/s, scale "
-               f"{_fmt(v.get('log_scale'))} (an offset at the square's speed absorbs the scale when it is not excited)",
-               f"- mean rudder offset {math.degrees(result.rudder_offset_rad):.3f}° from "
-               f"{int(v.get('straight_legs', 0))} straight legs"]
-    else:
-        md.append("- no square trial (see messages)")
-    md += ["", "## Coefficients", "", "| step | coefficient | template | identified | standard error | status |",
-           "|---|---|---|---|---|---|"]
-    for r in rows:
-        if r["step"] == 1:
-            continue
-        status = "identified" if r["identified"] else f"template kept: {r['reason']}"
-        md.append(f"| {r['step']} | {r['name']} | {_fmt(r['template'])} | {_fmt(r['value'])} | "
-                  f"{_fmt(r['standard_error'], 2)} | {status} |")
-    md += ["", "## Residuals", "", "| step | equation | residual rms | signal rms | explained | samples | effective "
-           "| condition |", "|---|---|---|---|---|---|---|---|"]
-    for f in _fit_rows(result):
-        md.append(f"| {f['step']} | {f['equation']} | {_fmt(f['residual_rms'], 3)} | {_fmt(f['signal_rms'], 3)} | "
-                  f"{_fmt(f['explained'], 3)} | {f['n_samples']} | {f['n_effective']:.0f} | "
-                  f"{_fmt(f['condition_number'], 3)} |")
-    md += ["", "## Validation (Williamson turns): open-loop prediction on the measured inputs", "",
-           "| trial | model | end track error | end / L | max track error | heading RMS |", "|---|---|---|---|---|---|"]
-    for label, row in figures.items():
-        for model in ("identified", "template"):
-            md.append(f"| {label} | {model} | {row[f'{model}_end_track_error_m']:.1f} m | "
-                      f"{row[f'{model}_end_track_error_L']:.3f} | {row[f'{model}_max_track_error_m']:.1f} m | "
-                      f"{row[f'{model}_heading_rms_deg']:.2f}° |")
-        md.append(f"| {label} | improvement | ×{row['track_improvement_factor']:.2f} (track) | | | "
-                  f"×{row['heading_improvement_factor']:.2f} (heading) |")
-    if not figures:
-        md.append("| — | no Williamson trial | | | | |")
-    md += ["", "## All trials: open-loop prediction", "", "| trial | identified end error | template end error "
-           "| identified heading RMS | template heading RMS |", "|---|---|---|---|---|"]
-    for label, runs in result.predictions.items():
-        i, t = runs["identified"], runs["template"]
-        md.append(f"| {label} | {i.end_track_error_m:.1f} m ({i.end_track_error_m / length:.2f} L) | "
-                  f"{t.end_track_error_m:.1f} m ({t.end_track_error_m / length:.2f} L) | "
-                  f"{math.degrees(i.heading_rms_rad):.2f}° | {math.degrees(t.heading_rms_rad):.2f}° |")
-    md += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
-    paths = {"markdown": report_dir / "report.md", "json": report_dir / "report.json"}
-    paths["markdown"].write_text("\n".join(md) + "\n", encoding="utf-8")
-    summary = {"ship": result.params.name, "trials": [{"label": t.label, "type": t.kind} for t in trials],
-               "messages": result.messages, "current_ne_mps": list(result.current_ne_mps),
-               "rudder_offset_rad": result.rudder_offset_rad,
-               "step1": square.values if square is not None else {}, "coefficients": rows, "fits": _fit_rows(result),
-               "validation": figures,
-               "predictions": {label: {m: {"end_track_error_m": p.end_track_error_m,
-                                           "heading_rms_rad": p.heading_rms_rad} for m, p in runs.items()}
-                               for label, runs in result.predictions.items()}}
-    paths["json"].write_text(json.dumps(summary, indent=2, default=_json_number), encoding="utf-8")
-    paths.update({p.stem: p for p in plots})
-    return paths
-
-
-def _json_number(value):
-    return float(value) if isinstance(value, np.generic) else str(value)
-
-
-def _plots(result: steps.Identification, report_dir: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out = []
-    for label, runs in result.predictions.items():
-        fig, (track, heading) = plt.subplots(1, 2, figsize=(11, 4.5))
-        measured = runs["identified"]
-        track.plot(measured.measured_east_m, measured.measured_north_m, "k-", label="measured (smoothed GPS)")
-        heading.plot(measured.t_s - measured.t_s[0], np.degrees(measured.measured_heading_rad), "k-", label="measured")
-        for model, style in (("identified", "C0--"), ("template", "C3:")):
-            run = runs[model]
-            track.plot(run.east_m, run.north_m, style, label=model)
-            heading.plot(run.t_s - run.t_s[0], np.degrees(run.heading_rad), style, label=model)
-        track.set(xlabel="east [m]", ylabel="north [m]", title=f"{label}: track", aspect="equal")
-        heading.set(xlabel="time from start [s]", ylabel="heading [deg]", title="heading")
-        track.legend(fontsize=8)
-        fig.tight_layout()
-        path = report_dir / f"trial_{_safe(label)}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        out.append(path)
-    for label, runs in result.validation.items():
-        fig, (track, heading) = plt.subplots(1, 2, figsize=(11, 4))
-        for model, style in (("identified", "C0-"), ("template", "C3--")):
-            run = runs[model]
-            track.plot(run.t_s - run.t_s[0], run.track_error_m / result.params.length_m, style, label=model)
-            heading.plot(run.t_s - run.t_s[0], np.degrees(run.heading_error_rad), style, label=model)
-        track.set(xlabel="time from execute [s]", ylabel="track error / L", title=f"{label}: track error")
-        heading.set(xlabel="time from execute [s]", ylabel="heading error [deg]", title="heading error")
-        track.legend(fontsize=8)
-        fig.tight_layout()
-        path = report_dir / f"validation_{_safe(label)}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        out.append(path)
-    return out
-
-
-def _safe(label: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", label)

@@ -6,12 +6,18 @@
 | 2 | natural stop | c_u2, c_u3, c_u4 from u' = c_u2 u + c_u3 u|u| + c_u4 u^3 (shaft at rest) |
 | 3 | gradual stop, acceleration | model I c_u5, c_u6; model II c_u5, c_u6, c_u7 |
 | 4 | turning circles, zig-zags | c_u1, c_u8, c_v1..c_v6, c_r1..c_r9 (rudder terms through V_R, alpha_R) |
-| 5 | Williamson turns | validation: the model run open loop on the measured inputs |
+| 5 | Williamson turns | validation: the model run open loop on the measured inputs (navfilter.core.sysid.validation) |
 
 Every step is a linear least-squares problem (eq. 2.2.19) solved by
 :func:`navfilter.core.sysid.regression.fit_coefficients` on the smoothed states, after one
 zero-phase low-pass of states and inputs. Coefficients a step cannot see keep the template value
 and are reported; a missing trial type leaves its coefficients at the template with a message.
+
+Wind: steps 2-4 run twice when there is a square. The first pass is for calm air; the one true
+wind that closes the first-pass model's equations on the square's legs
+(:func:`validation.fit_steady_wind`) is then taken off u', v', r' of every trial
+(:func:`without_wind_load`) and steps 2-4 run again from the template. The per-trial load
+harmonics of step 4 stay, for what the one wind does not explain (gusts, wave drift).
 """
 
 from __future__ import annotations
@@ -22,11 +28,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from navfilter.core.ship import inoue
-from navfilter.core.ship.inoue import ShipState
 from navfilter.core.ship.params import ShipParams
 
 from .regression import FitResult, fit_coefficients, zero_phase_lowpass
 from .smoother import SmoothedTrial
+from .validation import (APPROACH_AVERAGE_S, CALM, STRAIGHT_RATE_RAD_S, Prediction, fit_steady_wind, predict,
+                         wind_accelerations)
 
 STEP_TRIALS = {1: ("square",), 2: ("natural-stop",), 3: ("gradual-stop", "acceleration"),
                4: ("turning-circle", "zigzag"), 5: ("williamson",)}
@@ -34,8 +41,6 @@ HULL_NAMES = ("c_u1", "c_u2", "c_u3", "c_u4", "c_v1", "c_v2", "c_v3", "c_v4", "c
               "c_r1", "c_r2", "c_r3", "c_r4", "c_r5", "c_r6", "c_r7", "c_r8")
 RUDDER_NAMES = ("c_u8", "c_v6", "c_r9")
 PROPULSION_NAMES = ("c_u5", "c_u6", "c_u7")
-STRAIGHT_RATE_RAD_S = math.radians(0.2)
-APPROACH_AVERAGE_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -84,35 +89,6 @@ class StepResult:
 
 
 @dataclass(frozen=True)
-class Prediction:
-    """Open-loop run of a model over a trial from its execute time, against the smoothed measurement."""
-
-    t_s: np.ndarray
-    north_m: np.ndarray
-    east_m: np.ndarray
-    heading_rad: np.ndarray
-    measured_north_m: np.ndarray
-    measured_east_m: np.ndarray
-    measured_heading_rad: np.ndarray
-
-    @property
-    def track_error_m(self) -> np.ndarray:
-        return np.hypot(self.north_m - self.measured_north_m, self.east_m - self.measured_east_m)
-
-    @property
-    def heading_error_rad(self) -> np.ndarray:
-        return self.heading_rad - self.measured_heading_rad
-
-    @property
-    def end_track_error_m(self) -> float:
-        return float(self.track_error_m[-1])
-
-    @property
-    def heading_rms_rad(self) -> float:
-        return float(np.sqrt(np.mean(self.heading_error_rad**2)))
-
-
-@dataclass(frozen=True)
 class Identification:
     """The identified ship, every step's result, and the validation runs (template vs identified)."""
 
@@ -124,6 +100,9 @@ class Identification:
     validation: dict[str, dict[str, Prediction]]  # Williamson trial label -> {"identified", "template"} -> run
     messages: list[str]
     predictions: dict[str, dict[str, Prediction]]  # every trial, the same runs
+    signals: dict[str, Signals] = field(default_factory=dict)  # the low-passed signals the steps and runs used
+    wind: tuple[float, float] = CALM  # (speed m/s, from rad) fitted on the square with the identified model
+    template_wind: tuple[float, float] = CALM  # the same with the template
 
 
 def _lowpass(trial: SmoothedTrial, cutoff_rad_s: float, x: np.ndarray) -> np.ndarray:
@@ -367,6 +346,7 @@ def manoeuvring_targets(params: ShipParams, s: Signals) -> dict[str, np.ndarray]
 
 
 LOAD_HARMONICS = {"surge": (0, 1), "sway": (0, 1), "yaw": (0, 1, 2)}
+WIND_PASSES = 2  # steps 2-4 once in calm air, then again with the wind the square needs for that model
 
 
 def identify_manoeuvring(params: ShipParams, signals: list[Signals], loads: bool = True) -> dict[str, FitResult]:
@@ -380,40 +360,7 @@ def identify_manoeuvring(params: ShipParams, signals: list[Signals], loads: bool
             for eq in columns}
 
 
-# ---------------------------------------------------------------- step 5: open-loop prediction
-
-
-def predict(params: ShipParams, s: Signals, start_index: int, current_ne, dt_s: float = 0.5,
-            average_samples: int = 0) -> Prediction:
-    """Run the model (RK4, inoue.derivative) from the measured state at ``start_index`` on the measured
-    inputs (rudder with its offset removed, shaft speed, pitch, torque) and the trial's current.
-
-    u, v, r start as the mean of the ``average_samples`` samples before the start (a steady approach
-    averages out the measurement noise); position and heading as measured at the start."""
-    t = s.t_s[start_index:]
-    grid = np.arange(t[0], t[-1] + 1e-9, dt_s)
-    midpoints = grid + 0.5 * dt_s  # inputs held over a step at their mid-step value
-    inputs = np.column_stack([np.interp(midpoints, s.t_s, x) for x in (s.rudder, s.rps, s.pitch, s.torque)])
-    x = np.zeros(inoue.N_STATE)
-    x[ShipState.NORTH], x[ShipState.EAST] = s.north_m[start_index], s.east_m[start_index]
-    x[ShipState.HEADING] = s.heading_rad[start_index]
-    steady = slice(max(0, start_index - average_samples), start_index + 1)  # the steady approach before execute
-    x[ShipState.U], x[ShipState.V], x[ShipState.R] = s.u[steady].mean(), s.v[steady].mean(), s.r[steady].mean()
-    x[ShipState.ROLL] = s.roll[start_index]
-    states = np.empty((len(grid), inoue.N_STATE))
-    current = (float(current_ne[0]), float(current_ne[1]))
-    for k in range(len(grid)):
-        states[k] = x
-        u_k = inputs[k]
-        f = lambda y: inoue.derivative(params, y, u_k, current)  # noqa: E731
-        k1 = f(x)
-        k2 = f(x + 0.5 * dt_s * k1)
-        k3 = f(x + 0.5 * dt_s * k2)
-        k4 = f(x + dt_s * k3)
-        x = x + dt_s / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    at = lambda col: np.interp(t, grid, states[:, col])  # noqa: E731
-    return Prediction(t, at(ShipState.NORTH), at(ShipState.EAST), at(ShipState.HEADING), s.north_m[start_index:],
-                      s.east_m[start_index:], s.heading_rad[start_index:])
+# ---------------------------------------------------------------- step 5: validation
 
 
 def start_index(trial: TrialData, s: Signals) -> int:
@@ -461,7 +408,41 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
                                log_v, log_k)
 
     signals = {t.label: signals_of(t) for t in trials}
-    params = template
+    square_signals = [signals[t.label] for t in by_kind[1]]
+    wind = CALM
+    for _ in range(WIND_PASSES if square_signals else 1):
+        loaded = {label: without_wind_load(template, s, current, wind) for label, s in signals.items()}
+        params, pass_steps, pass_messages = _steps_2_to_4(template, by_kind, loaded, report)
+        if square_signals:
+            wind = fit_steady_wind(params, square_signals, current) or CALM
+    steps += pass_steps
+    messages += pass_messages
+    template_wind = (fit_steady_wind(template, square_signals, current) or CALM) if square_signals else CALM
+    if not square_signals:
+        messages.append("step 5: no square trial — no wind load estimated, the predictions are for calm air")
+
+    report("step 5: validation (Williamson turns) and predictions of every trial", 0.8)
+    predictions = {}
+    average = int(round(APPROACH_AVERAGE_S / every_s))
+    for t in trials:
+        s = signals[t.label]
+        start = start_index(t, s)
+        trial_current = per_trial_current.get(t.label, current)
+        predictions[t.label] = {
+            "identified": predict(params, s, start, trial_current, wind, average_samples=average),
+            "template": predict(template, s, start, trial_current, template_wind, average_samples=average)}
+    checked = by_kind[5]
+    if not checked:
+        messages.append("step 5: no Williamson trial — the identified model is not validated")
+    steps.append(StepResult(5, "validation (Williamson turns)", [t.label for t in checked], {}, []))
+    report("done", 1.0)
+    return Identification(params, template, steps, current, offset, {t.label: predictions[t.label] for t in checked},
+                          messages, predictions, signals, wind, template_wind)
+
+
+def _steps_2_to_4(template: ShipParams, by_kind, signals: dict[str, Signals], report):
+    """Steps 2, 3 and 4 in turn from the template: (params, step results, messages)."""
+    params, steps, messages = template, [], []
     for number, title, run in (
             (2, "resistance (natural stop)", lambda p, ss: {"surge": identify_resistance(p, ss)}),
             (3, "propulsion (gradual stop / acceleration)", lambda p, ss: {"surge": identify_propulsion(p, ss)}),
@@ -480,20 +461,12 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
         messages += step_messages
         steps.append(StepResult(number, title, [t.label for t in used], fits, step_messages))
         params = with_coefficients(params, {n: c.value for fit in fits.values() for n, c in fit.coefficients.items()})
+    return params, steps, messages
 
-    report("step 5: validation (Williamson turns) and predictions of every trial", 0.8)
-    predictions = {}
-    average = int(round(APPROACH_AVERAGE_S / every_s))
-    for t in trials:
-        s = signals[t.label]
-        start = start_index(t, s)
-        trial_current = per_trial_current.get(t.label, current)
-        predictions[t.label] = {"identified": predict(params, s, start, trial_current, average_samples=average),
-                                "template": predict(template, s, start, trial_current, average_samples=average)}
-    checked = by_kind[5]
-    if not checked:
-        messages.append("step 5: no Williamson trial — the identified model is not validated")
-    steps.append(StepResult(5, "validation (Williamson turns)", [t.label for t in checked], {}, []))
-    report("done", 1.0)
-    return Identification(params, template, steps, current, offset, {t.label: predictions[t.label] for t in checked},
-                          messages, predictions)
+
+def without_wind_load(params: ShipParams, s: Signals, current_ne, wind) -> Signals:
+    """Signals with the accelerations of a known wind load (validation.wind_accelerations) taken off u', v', r'."""
+    if wind == CALM:
+        return s
+    load = wind_accelerations(params, s, current_ne, wind)
+    return replace(s, du=s.du - load[:, 0], dv=s.dv - load[:, 1], dr=s.dr - load[:, 2])

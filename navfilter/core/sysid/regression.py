@@ -15,6 +15,12 @@ Around that:
   ``max_vif``. Such a coefficient keeps its reference (template) value — its term is moved to the
   left side — and the rest is fitted again, one removal at a time: of the columns above the VIF
   limit, the one whose template term is smallest goes first (the dominant physics is kept).
+  The limit is high (5000: the part of the column the others cannot explain is below
+  1/sqrt(5000) = 1.4 % of it) because a template value kept for a column that is merely strongly
+  collinear biases the coefficients fitted beside it by the template's error (≈30 %, Wulder §3);
+  the standard errors, inflated by sqrt(VIF), say how well each fitted coefficient is determined.
+  Measured on the simulated Mariner trials: a limit of 200 kept c_v2 (-68 %) and c_r3 (-67 %)
+  at the template and the identified model ended its Williamson turn 6.9 L off; 5000 gives 0.13 L.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-MAX_VIF = 200.0
+MAX_VIF = 5000.0
 MIN_CONTRIBUTION = 0.02
 
 
