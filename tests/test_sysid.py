@@ -214,7 +214,7 @@ def test_step4_regression_is_exact_on_calm_water_truth(tmp_path):
     ship = load_ship("zeefakkel")
     signals = [_truth_signals(_simulate(tmp_path, "zeefakkel", trial, rudder))
                for trial, rudder in (("turning-circle", 35), ("turning-circle", -15), ("zigzag", 10), ("zigzag", -20))]
-    fits = identify.identify_manoeuvring(ship, signals, loads=False)
+    fits = identify.identify_manoeuvring(ship, signals, harmonics=None)
     # the well-conditioned columns (VIF < 250); the strongly collinear ones (c_v3..c_v5, c_r3..c_r5, VIF 400-1800)
     # carry the low-pass error of the nonlinear terms (a few %)
     for equation, names in (("sway", ("c_v6",)), ("yaw", ("c_r1", "c_r2", "c_r9"))):

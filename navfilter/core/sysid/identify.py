@@ -16,8 +16,11 @@ and are reported; a missing trial type leaves its coefficients at the template w
 Wind: steps 2-4 run twice when there is a square. The first pass is for calm air; the one true
 wind that closes the first-pass model's equations on the square's legs
 (:func:`validation.fit_steady_wind`) is then taken off u', v', r' of every trial
-(:func:`without_wind_load`) and steps 2-4 run again from the template. The per-trial load
-harmonics of step 4 stay, for what the one wind does not explain (gusts, wave drift).
+(:func:`without_wind_load`) and steps 2-4 run again from the template, step 4 now with one
+constant load per trial and equation (the mean of what the one wind does not explain: gusts, wave
+drift). The heading harmonics of the first pass are dropped in the second: in a zig-zag the
+heading swings with the rudder, so they take up rudder and hull terms (on the simulator's exact
+states, Zeefakkel zig-zags and turning circles in sea state 3, they moved c_r9 by -16 %, c_u8 by -15 %).
 """
 
 from __future__ import annotations
@@ -346,17 +349,21 @@ def manoeuvring_targets(params: ShipParams, s: Signals) -> dict[str, np.ndarray]
 
 
 LOAD_HARMONICS = {"surge": (0, 1), "sway": (0, 1), "yaw": (0, 1, 2)}
+CONSTANT_LOADS = {"surge": (0,), "sway": (0,), "yaw": (0,)}
+SECOND_PASS_LOADS = CONSTANT_LOADS  # with the wind known, a constant per trial (harmonics would absorb rudder terms)
 WIND_PASSES = 2  # steps 2-4 once in calm air, then again with the wind the square needs for that model
 
 
-def identify_manoeuvring(params: ShipParams, signals: list[Signals], loads: bool = True) -> dict[str, FitResult]:
+def identify_manoeuvring(params: ShipParams, signals: list[Signals],
+                         harmonics: dict[str, tuple[int, ...]] | None = LOAD_HARMONICS) -> dict[str, FitResult]:
     """Step 4 (turning circles, zig-zags): c_u1, c_u8, c_v1..c_v6, c_r1..c_r9 by equation, with the
-    trials' mean wind/wave-drift loads as nuisance terms (:func:`disturbance_columns`) when ``loads``."""
+    trials' wind/wave-drift loads as nuisance terms of these ``harmonics`` (:func:`disturbance_columns`;
+    None: no load terms)."""
     s = _concat(signals)
     moving = (s.u > 0.3 * params.service_speed_mps).astype(float)
     columns, targets = manoeuvring_columns(params, s), manoeuvring_targets(params, s)
     return {eq: _fit(params, columns[eq], targets[eq], f"step 4 ({eq})", weights=moving,
-                     nuisance=disturbance_columns(signals, LOAD_HARMONICS[eq], eq) if loads else None)
+                     nuisance=disturbance_columns(signals, harmonics[eq], eq) if harmonics else None)
             for eq in columns}
 
 
@@ -412,7 +419,8 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
     wind = CALM
     for _ in range(WIND_PASSES if square_signals else 1):
         loaded = {label: without_wind_load(template, s, current, wind) for label, s in signals.items()}
-        params, pass_steps, pass_messages = _steps_2_to_4(template, by_kind, loaded, report)
+        params, pass_steps, pass_messages = _steps_2_to_4(template, by_kind, loaded, report,
+                                                          LOAD_HARMONICS if wind == CALM else SECOND_PASS_LOADS)
         if square_signals:
             wind = fit_steady_wind(params, square_signals, current) or CALM
     steps += pass_steps
@@ -440,13 +448,14 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
                           messages, predictions, signals, wind, template_wind)
 
 
-def _steps_2_to_4(template: ShipParams, by_kind, signals: dict[str, Signals], report):
-    """Steps 2, 3 and 4 in turn from the template: (params, step results, messages)."""
+def _steps_2_to_4(template: ShipParams, by_kind, signals: dict[str, Signals], report, harmonics):
+    """Steps 2, 3 and 4 in turn from the template: (params, step results, messages); ``harmonics``: the
+    per-trial load terms of step 4."""
     params, steps, messages = template, [], []
     for number, title, run in (
             (2, "resistance (natural stop)", lambda p, ss: {"surge": identify_resistance(p, ss)}),
             (3, "propulsion (gradual stop / acceleration)", lambda p, ss: {"surge": identify_propulsion(p, ss)}),
-            (4, "manoeuvring (turning circles, zig-zags)", identify_manoeuvring)):
+            (4, "manoeuvring (turning circles, zig-zags)", lambda p, ss: identify_manoeuvring(p, ss, harmonics))):
         report(f"step {number}: {title}", (number - 1) / 5.0)
         used = by_kind[number]
         if not used:
