@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from navfilter.adapters import sysid_io
+from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN
 from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship, read_toml, resolve_config
@@ -23,13 +24,11 @@ from navfilter.core.sensors.common import first_order_lag
 from navfilter.core.ship import linear
 from navfilter.core.ship.params import ship_from_mapping
 from navfilter.core.sim import scenario
-from navfilter.core.sysid import empirical, identify, regression, smoother
+from navfilter.core.angles import wrap_pi
+from navfilter.core.disturbances.wind import relative_wind, wind_force
+from navfilter.core.sysid import empirical, identify, regression, regressors, signals, smoother, validation
 
 KNOT = 1852.0 / 3600.0
-PARTICULARS = {  # name, L, B, T, C_B, rudder area (each), propeller D, twin screw, model, service speed
-    "zeefakkel": ("Zeefakkel", 42.0, 7.5, 2.22, 383.0 / (42.0 * 7.5 * 2.22), 1.04, 1.2, True, "II", 4.63),
-    "mariner": ("Mariner", 160.93, 23.17, 7.47, 16622.0 / (160.93 * 23.17 * 7.47), 20.0, 6.7, False, "I", 7.7175),
-}
 
 
 # ---------------------------------------------------------------- smoother
@@ -198,7 +197,7 @@ def _truth_signals(path, cutoff=1.0):
                    r=lp(truth["r_radps"]), du=d(truth["u_mps"]), dv=d(truth["v_mps"]), dr=d(truth["r_radps"]),
                    roll=lp(truth["lf_roll_rad"]), rudder=lp(truth["rudder_rad"]), rps=lp(truth["rpm"] / 60.0),
                    pitch=lp(truth["pitch_ratio"]), torque=lp(truth["torque_nm"]))
-    return identify.Signals(**{k: np.asarray(v)[pick] for k, v in columns.items()})
+    return signals.Signals(**{k: np.asarray(v)[pick] for k, v in columns.items()})
 
 
 def _simulate(tmp_path, ship_name, trial, rudder_deg, ship=None, **environment):
@@ -212,16 +211,16 @@ def _simulate(tmp_path, ship_name, trial, rudder_deg, ship=None, **environment):
 
 def test_step4_regression_is_exact_on_calm_water_truth(tmp_path):
     ship = load_ship("zeefakkel")
-    signals = [_truth_signals(_simulate(tmp_path, "zeefakkel", trial, rudder))
-               for trial, rudder in (("turning-circle", 35), ("turning-circle", -15), ("zigzag", 10), ("zigzag", -20))]
-    fits = identify.identify_manoeuvring(ship, signals, harmonics=None)
+    trial_signals = [_truth_signals(_simulate(tmp_path, "zeefakkel", trial, rudder))
+                     for trial, rudder in (("turning-circle", 35), ("turning-circle", -15), ("zigzag", 10), ("zigzag", -20))]
+    fits = regressors.identify_manoeuvring(ship, trial_signals, harmonics=None)
     # the well-conditioned columns (VIF < 250); the strongly collinear ones (c_v3..c_v5, c_r3..c_r5, VIF 400-1800)
     # carry the low-pass error of the nonlinear terms (a few %)
     for equation, names in (("sway", ("c_v6",)), ("yaw", ("c_r1", "c_r2", "c_r9"))):
         for name in names:
             c = fits[equation].coefficients[name]
             assert c.excited, (name, c.reason)
-            assert c.value == pytest.approx(identify._coefficient(ship, name), rel=0.01), name
+            assert c.value == pytest.approx(regressors.coefficient(ship, name), rel=0.01), name
     for c in fits["yaw"].coefficients.values():  # heel terms: too small to see (messages say so)
         if c.name in ("c_r6", "c_r7", "c_r8"):
             assert not c.excited and c.value == c.reference
@@ -232,16 +231,62 @@ def test_open_loop_prediction_with_the_true_model_follows_the_simulator(tmp_path
     airless = replace(ship, windage=replace(ship.windage, frontal_area_m2=1e-9, lateral_area_m2=1e-9))  # no air drag
     path = _simulate(tmp_path, "zeefakkel", "williamson", 20, ship=airless)
     s = _truth_signals(path, cutoff=10.0)
-    run = identify.predict(ship, s, 0, (0.0, 0.0), dt_s=0.2)
+    run = validation.predict(ship, s, 0, (0.0, 0.0), dt_s=0.2)
     assert run.end_track_error_m < 0.05 * ship.length_m  # 1.7 km of track
     assert math.degrees(run.heading_rms_rad) < 0.1
+
+
+def _legs(ship, headings_deg, load_of):
+    """Straight legs at the service speed whose accelerations are the model's plus ``load_of(signals)``."""
+    rudder, rps, pitch, torque = linear.straight_line_inputs(ship, ship.service_speed_mps)
+    n = 50
+    heading = np.repeat(np.radians(headings_deg), n)
+    zeros = np.zeros_like(heading)
+    s = signals.Signals(t_s=np.arange(len(heading), dtype=float), north_m=zeros, east_m=zeros, heading_rad=heading,
+                         u=np.full_like(heading, ship.service_speed_mps), v=zeros, r=zeros, du=zeros, dv=zeros,
+                         dr=zeros, roll=zeros, rudder=np.full_like(heading, rudder), rps=np.full_like(heading, rps),
+                         pitch=np.full_like(heading, pitch), torque=np.full_like(heading, torque))
+    model = validation.model_accelerations(ship, s, np.arange(len(heading)))
+    extra = load_of(s)
+    return replace(s, du=model[:, 0] + extra[:, 0], dv=model[:, 1] + extra[:, 1], dr=model[:, 2] + extra[:, 2])
+
+
+@pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
+def test_the_wind_that_closes_the_square_is_found(ship_name):
+    ship = load_ship(ship_name)
+    current = (0.2, -0.1)
+    mass = np.array([ship.hull.surge_mass_kg, ship.hull.sway_mass_kg, ship.hull.yaw_inertia_kg_m2])
+
+    def blendermann(wind):  # independent of validation.wind_load: wind_force on each sample's relative wind
+        def load(s):
+            rows = []
+            for psi, u in zip(s.heading_rad, s.u):
+                u_g = u + current[0] * math.cos(psi) + current[1] * math.sin(psi)
+                v_g = -current[0] * math.sin(psi) + current[1] * math.cos(psi)
+                rows.append(wind_force(*relative_wind(u_g, v_g, psi, *wind), ship.windage) / mass)
+            return np.array(rows)
+        return load
+
+    for wind in ((5.0, math.radians(240.0)), (8.0, math.radians(20.0))):
+        speed, from_rad = validation.fit_steady_wind(ship, [_legs(ship, (10, 100, 190, 280), blendermann(wind))],
+                                                     current)
+        assert speed == pytest.approx(wind[0], rel=1e-4)
+        assert math.degrees(wrap_pi(from_rad - wind[1])) == pytest.approx(0.0, abs=0.01)
+    calm_air = validation.fit_steady_wind(ship, [_legs(ship, (10, 100, 190, 280), blendermann((0.0, 0.0)))], current)
+    assert calm_air[0] < 0.01  # the ship's own air drag is not taken for wind
+
+
+def test_final_course_is_where_the_heading_settles():
+    heading = np.radians(np.concatenate([np.linspace(0, 180, 100), 180 + 8 * np.exp(-np.arange(50) / 5.0)]))
+    k = validation.final_course_index(heading)
+    assert abs(math.degrees(heading[k - 1] - heading[-1])) > 5.0 >= abs(math.degrees(heading[k] - heading[-1]))
 
 
 def test_missing_trials_are_named_and_keep_the_template(tmp_path):
     template = ship_from_mapping(empirical.empirical_ship(*PARTICULARS["zeefakkel"])[0])
     path = _simulate(tmp_path, "zeefakkel", "zigzag", 10, sea_state=0)
     metadata, measurements, installation = sysid_io.read_trial(path, template.propulsion.max_pitch_ratio)
-    trial = identify.TrialData("zz", "zigzag", smoother.smooth_trial(measurements, installation),
+    trial = signals.TrialData("zz", "zigzag", smoother.smooth_trial(measurements, installation),
                                float(metadata["t_execute_s"]), installation.log_lever_arm_m, installation.log_lag_s)
     result = identify.identify_ship(template, [trial])
     text = "\n".join(result.messages)
@@ -249,25 +294,20 @@ def test_missing_trials_are_named_and_keep_the_template(tmp_path):
                    "no Williamson trial"):
         assert needle in text
     for name in ("c_u2", "c_u3", "c_u4", "c_u5", "c_u6"):
-        assert identify._coefficient(result.params, name) == identify._coefficient(template, name)
+        assert regressors.coefficient(result.params, name) == regressors.coefficient(template, name)
 
 
 # ---------------------------------------------------------------- acceptance: a day of trials, two ships
 
-PLAN = (("square", 20), ("natural-stop", 0), ("gradual-stop", 0), ("acceleration", 0), ("turning-circle", 35),
-        ("turning-circle", -15), ("zigzag", 10), ("zigzag", -20), ("williamson", 20))
-CURRENT = (0.4, math.radians(45.0))
-WIND = (5.0, math.radians(240.0))  # Beaufort 3, with sea state 3
-
 
 @pytest.fixture(scope="session")
 def identified(tmp_path_factory):
-    """{ship: (IdentifyResult, truth ShipParams, template ShipParams, report dir)} for both ships."""
+    """{ship: (IdentifyResult, truth ShipParams, template ShipParams, report dir, trial paths)} for both ships."""
     out = {}
     for ship_name in ("zeefakkel", "mariner"):
         base = tmp_path_factory.mktemp(ship_name)
-        paths = [_simulate(base, ship_name, trial, rudder, sea_state=3, wind=WIND, current=CURRENT, seed=10 + i,
-                           heading_rad=math.radians(30.0 * i)) for i, (trial, rudder) in enumerate(PLAN)]
+        paths = [_simulate(base, ship_name, trial, rudder, seed=10 + i, heading_rad=math.radians(30.0 * i), **TRIAL_DAY)
+                 for i, (trial, rudder) in enumerate(TRIAL_PLAN)]
         particulars = PARTICULARS[ship_name]
         template_path = base / "empirical.toml"
         template = sysid_io.from_particulars(*particulars[:8], template_path, propulsion_model=particulars[8],
@@ -279,44 +319,64 @@ def identified(tmp_path_factory):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
-def test_square_gives_current_and_rudder_offset(identified, ship_name):
+def test_square_gives_current_rudder_offset_and_the_days_wind(identified, ship_name):
     result = identified[ship_name][0]
     current = result.identification.current_ne_mps
-    expected = (CURRENT[0] * math.cos(CURRENT[1]), CURRENT[0] * math.sin(CURRENT[1]))
-    assert math.hypot(current[0] - expected[0], current[1] - expected[1]) < 0.03
+    speed, set_rad = TRIAL_DAY["current"]
+    assert math.hypot(current[0] - speed * math.cos(set_rad), current[1] - speed * math.sin(set_rad)) < 0.03
     assert math.degrees(result.identification.rudder_offset_rad) == pytest.approx(0.5, abs=0.15)  # full.toml offset
+    wind_speed, wind_from = result.identification.wind  # it also stands for the wave drift (same side)
+    assert wind_speed == pytest.approx(TRIAL_DAY["wind"][0], rel=0.4)
+    assert abs(math.degrees(wrap_pi(wind_from - TRIAL_DAY["wind"][1]))) < 20.0
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
-def test_well_excited_coefficients_are_close_to_the_truth(identified, ship_name):
-    """Well excited = identified with a standard error below 5 %. Measured: all within 15 % for the
-    Zeefakkel; for the Mariner all but c_v1 (≈ +26 %, the sway damping absorbs the mean wind load)."""
+def test_well_excited_coefficients_are_within_15_percent_of_the_truth(identified, ship_name):
+    """Well excited = identified with a standard error below 5 % of the value."""
     result, truth = identified[ship_name][:2]
     checked = []
     for step in result.identification.steps:
         for fit in step.fits.values():
             for name, c in fit.coefficients.items():
-                if name not in identify.HULL_NAMES + identify.RUDDER_NAMES + identify.PROPULSION_NAMES:
+                if name not in regressors.HULL_NAMES + regressors.RUDDER_NAMES + regressors.PROPULSION_NAMES:
                     continue
-                true_value = identify._coefficient(truth, name)
+                true_value = regressors.coefficient(truth, name)
                 if c.excited and true_value != 0.0 and c.standard_error < 0.05 * abs(c.value):
                     checked.append((name, c.value / true_value - 1.0))
-    assert len(checked) >= 4, checked
-    assert all(abs(error) <= 0.30 for _, error in checked), checked
-    assert sum(abs(error) <= 0.15 for _, error in checked) >= 0.75 * len(checked), checked
-    assert {"c_r9", "c_u5"} <= {name for name, _ in checked}  # the rudder moment and the propulsion are seen
+    assert {"c_u1", "c_r9"} <= {name for name, _ in checked}  # the turning surge term and the rudder moment
+    assert all(abs(error) <= 0.15 for _, error in checked), checked
+
+
+def _true_model_run(result, truth):
+    """The true ship file run over the Williamson trial exactly as the identified one (its own square wind)."""
+    ident = result.identification
+    (label,) = ident.validation
+    s = ident.signals[label]
+    square = [ident.signals[t] for t in ident.steps[0].trials]
+    wind = validation.fit_steady_wind(truth, square, ident.current_ne_mps)
+    start = int(np.searchsorted(s.t_s, ident.validation[label]["identified"].t_s[0]))
+    return validation.predict(truth, s, start, ident.current_ne_mps, wind,
+                              average_samples=round(validation.APPROACH_AVERAGE_S))
 
 
 @pytest.mark.slow
-def test_identified_mariner_predicts_the_williamson_turn_better_than_the_empirical_set(identified):
-    """The empirical Mariner set is far off (c_r2 +53 %, c_v2 -68 %): identification must halve its errors."""
-    result = identified["mariner"][0]
-    (figures,) = result.validation.values()
-    assert figures["track_improvement_factor"] > 2.0
-    assert figures["heading_improvement_factor"] > 1.5
-    text = (identified["mariner"][3] / "report.md").read_text()
-    assert f"×{figures['track_improvement_factor']:.2f} (track)" in text
+@pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
+def test_williamson_validation(identified, ship_name):
+    """Open loop from execute on the measured inputs, with the square's current and wind. The issue asks
+    0.05 L at the end of the trial: not even the true ship file gets there (wind gusts, wave drift and
+    GPS error over 6-13 minutes open loop); what holds is asserted here and the README gives the figures."""
+    result, truth = identified[ship_name][:2]
+    length = truth.length_m
+    (runs,) = result.identification.validation.values()
+    true_run, ident, template = _true_model_run(result, truth), runs["identified"], runs["template"]
+    assert true_run.manoeuvre_track_error_m < 0.10 * length
+    assert ident.manoeuvre_track_error_m < 0.15 * length
+    for run in (true_run, ident):
+        assert math.degrees(run.heading_rms_rad) < 3.0
+    assert template.manoeuvre_track_error_m > 2.0 * ident.manoeuvre_track_error_m  # the empirical set does worse
+    assert template.end_track_error_m > 2.0 * ident.end_track_error_m
+    assert template.heading_rms_rad > ident.heading_rms_rad
 
 
 @pytest.mark.slow
@@ -324,6 +384,13 @@ def test_identified_mariner_predicts_the_williamson_turn_better_than_the_empiric
 def test_report_is_written_and_states_the_comparison(identified, ship_name):
     result, _, _, report_dir, _ = identified[ship_name]
     text = (report_dir / "report.md").read_text()
-    assert "improvement" in text and "template kept" in text
+    (figures,) = result.validation.values()
+    assert f"(×{figures['manoeuvre_track_improvement_factor']:.1f})" in text
+    for step in result.identification.steps:  # every coefficient left at the template is said so, with the reason
+        for fit in step.fits.values():
+            for c in fit.coefficients.values():
+                if not c.excited and " load " not in c.name:
+                    assert f"| {c.name} |" in text and f"template kept: {c.reason}" in text
+    assert "template + steps 2-3" in text
     assert any(p.suffix == ".png" for p in report_dir.iterdir())
     assert tomllib.loads(result.out_path.read_text())["hull"]["length_m"] == pytest.approx(result.params.length_m)

@@ -27,6 +27,8 @@ from navfilter.core.measurement import Kind
 from navfilter.core.ship.params import ShipParams, ship_from_mapping
 from navfilter.core.sysid import empirical
 from navfilter.core.sysid import identify as steps
+from navfilter.core.sysid.regressors import HULL_NAMES, PROPULSION_NAMES, RUDDER_NAMES
+from navfilter.core.sysid.signals import TrialData
 from navfilter.core.sysid.smoother import EMPTY, Installation, Series, TrialMeasurements, smooth_trial
 
 from .sysid_report import validation_figures, write_report
@@ -249,7 +251,7 @@ def identify(trial_paths: Iterable[str | Path], template_path: str | Path, out_p
         report(f"reading and smoothing {path.name}", 0.5 * i / max(len(paths), 1))
         metadata, measurements, installation = read_trial(path, template.propulsion.max_pitch_ratio)
         execute = metadata.get("t_execute_s")
-        trials.append(steps.TrialData(path.stem, kind or metadata.get("trial", ""), smooth_trial(measurements, installation),
+        trials.append(TrialData(path.stem, kind or metadata.get("trial", ""), smooth_trial(measurements, installation),
                                       float(execute) if execute else None, installation.log_lever_arm_m,
                                       installation.log_lag_s))
     result = steps.identify_ship(template, trials, progress=lambda m, f: report(m, 0.5 + 0.4 * f))
@@ -274,7 +276,7 @@ def _identified_values(result: steps.Identification) -> tuple[dict[str, float], 
     for step in result.steps:
         for fit in step.fits.values():
             for name, c in fit.coefficients.items():
-                if c.excited and name in steps.HULL_NAMES + steps.RUDDER_NAMES + steps.PROPULSION_NAMES:
+                if c.excited and name in HULL_NAMES + RUDDER_NAMES + PROPULSION_NAMES:
                     values[name] = c.value
                     notes[name] = (f"identified, step {step.step} ({', '.join(step.trials)}): se {c.standard_error:.3g}"
                                    f"; template {c.reference:.6g}")

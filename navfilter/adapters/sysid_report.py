@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from navfilter.core.sysid import identify as steps
+from navfilter.core.sysid.signals import TrialData
 
 
 def run_figures(run, length_m: float) -> dict[str, float]:
@@ -62,7 +63,7 @@ def _fmt(x: float, digits: int = 4) -> str:
     return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}g}"
 
 
-def write_report(result: steps.Identification, trials: list[steps.TrialData], report_dir: Path,
+def write_report(result: steps.Identification, trials: list[TrialData], report_dir: Path,
                  figures: dict[str, dict[str, float]]) -> dict[str, Path]:
     """report.md, report.json and PNG plots (tracks and headings per trial, validation errors) in ``report_dir``."""
     report_dir.mkdir(parents=True, exist_ok=True)
@@ -109,7 +110,7 @@ def write_report(result: steps.Identification, trials: list[steps.TrialData], re
            "| trial | model | on final course / L | its heading RMS | end of trial / L | heading RMS | max track error |",
            "|---|---|---|---|---|---|---|"]
     for label, row in figures.items():
-        for model in ("identified", "template"):
+        for model in ("identified", "template", "template + steps 2-3"):
             md.append(f"| {label} | {model} | {row[f'{model}_manoeuvre_track_error_L']:.3f} "
                       f"(+{row[f'{model}_manoeuvre_time_s']:.0f} s) | {row[f'{model}_manoeuvre_heading_rms_deg']:.2f}° | "
                       f"{row[f'{model}_end_track_error_L']:.3f} (+{row[f'{model}_run_time_s']:.0f} s) | "
@@ -119,6 +120,16 @@ def write_report(result: steps.Identification, trials: list[steps.TrialData], re
                   "(heading) | |")
     if not figures:
         md.append("| — | no Williamson trial | | | | |")
+    for label, row in figures.items():
+        md += ["", f"{label}: the empirical starting set (template) is "
+               f"{row['template_manoeuvre_track_error_m']:.1f} m off on reaching the final course against "
+               f"{row['identified_manoeuvre_track_error_m']:.1f} m for the identified model "
+               f"(×{row['manoeuvre_track_improvement_factor']:.1f}), {row['template_end_track_error_m']:.1f} m against "
+               f"{row['identified_end_track_error_m']:.1f} m at the end of the trial "
+               f"(×{row['track_improvement_factor']:.1f}), heading RMS {row['template_heading_rms_deg']:.2f}° against "
+               f"{row['identified_heading_rms_deg']:.2f}° (×{row['heading_improvement_factor']:.1f}). "
+               "'template + steps 2-3' keeps the template's turning coefficients and takes the identified "
+               "resistance and propulsion: it shows how much of the gain is speed and how much turning."]
     md += ["", "## All trials: open-loop prediction", "", "| trial | identified end error | template end error "
            "| identified heading RMS | template heading RMS |", "|---|---|---|---|---|"]
     for label, runs in result.predictions.items():

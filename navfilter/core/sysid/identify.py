@@ -30,55 +30,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from navfilter.core.ship import inoue
 from navfilter.core.ship.params import ShipParams
 
-from .regression import FitResult, fit_coefficients, zero_phase_lowpass
-from .smoother import SmoothedTrial
+from .regression import FitResult, fit_coefficients
+from .regressors import (CONSTANT_LOADS, LOAD_HARMONICS, identify_manoeuvring, identify_propulsion,
+                         identify_resistance, with_coefficients)
+from .signals import Signals, TrialData, lowpass, prepare_signals
 from .validation import (APPROACH_AVERAGE_S, CALM, STRAIGHT_RATE_RAD_S, Prediction, fit_steady_wind, predict,
                          wind_accelerations)
 
 STEP_TRIALS = {1: ("square",), 2: ("natural-stop",), 3: ("gradual-stop", "acceleration"),
                4: ("turning-circle", "zigzag"), 5: ("williamson",)}
-HULL_NAMES = ("c_u1", "c_u2", "c_u3", "c_u4", "c_v1", "c_v2", "c_v3", "c_v4", "c_v5",
-              "c_r1", "c_r2", "c_r3", "c_r4", "c_r5", "c_r6", "c_r7", "c_r8")
-RUDDER_NAMES = ("c_u8", "c_v6", "c_r9")
-PROPULSION_NAMES = ("c_u5", "c_u6", "c_u7")
-
-
-@dataclass(frozen=True)
-class TrialData:
-    """One trial for identification: its type, smoothed states and when the manoeuvre began."""
-
-    label: str
-    kind: str
-    smoothed: SmoothedTrial
-    t_execute_s: float | None = None
-    log_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    log_lag_s: float = 0.0  # the speed log's smoothing time constant
-
-
-@dataclass(frozen=True)
-class Signals:
-    """Low-passed states and inputs of one trial, current and rudder offset removed (SI, radians)."""
-
-    t_s: np.ndarray
-    north_m: np.ndarray
-    east_m: np.ndarray
-    heading_rad: np.ndarray
-    u: np.ndarray
-    v: np.ndarray
-    r: np.ndarray
-    du: np.ndarray
-    dv: np.ndarray
-    dr: np.ndarray
-    roll: np.ndarray
-    rudder: np.ndarray
-    rps: np.ndarray
-    pitch: np.ndarray
-    torque: np.ndarray
-
-
+SECOND_PASS_LOADS = CONSTANT_LOADS  # with the wind known, a constant per trial (harmonics would absorb rudder terms)
+WIND_PASSES = 2  # steps 2-4 once in calm air, then again with the wind the square needs for that model
 @dataclass(frozen=True)
 class StepResult:
     """What one step did: its fits (by equation), the trials it used and its messages."""
@@ -108,40 +72,6 @@ class Identification:
     template_wind: tuple[float, float] = CALM  # the same with the template
 
 
-def _lowpass(trial: SmoothedTrial, cutoff_rad_s: float, x: np.ndarray) -> np.ndarray:
-    return zero_phase_lowpass(x, float(trial.t_s[1] - trial.t_s[0]), cutoff_rad_s)
-
-
-def prepare_signals(trial: TrialData, current_ne, rudder_offset_rad: float, cutoff_rad_s: float,
-                    trim_s: float, every_s: float, log_offset_v_mps: float = 0.0, log_scale: float = 0.0) -> Signals:
-    """Low-passed signals of a trial on a coarser grid, ``trim_s`` cut from each end (filter edges).
-
-    With a dual-axis log, v (and v') is the mean of the GPS value and the log's, the log read as
-    v = (z_v - b_v) / (1 + k) - x_s r after undoing its first-order lag (z + tau z')."""
-    s = trial.smoothed
-    u, v, du, dv = s.water_velocity(current_ne)
-    lp = lambda x: _lowpass(s, cutoff_rad_s, x)  # noqa: E731
-    dt = float(s.t_s[1] - s.t_s[0])
-    if not np.all(np.isnan(s.log_transverse_mps)):
-        z = lp(np.nan_to_num(s.log_transverse_mps))
-        z = z + trial.log_lag_s * np.gradient(z, dt)
-        v_log = (z - log_offset_v_mps) / (1.0 + log_scale) - trial.log_lever_arm_m[0] * lp(s.r_rad_s)
-        v = 0.5 * (lp(v) + v_log)
-        dv = 0.5 * (lp(dv) + np.gradient(v_log, dt))
-    stride = max(1, round(every_s / dt))
-    trim = int(round(trim_s / dt))
-    pick = slice(trim, len(s.t_s) - trim, stride)
-    return Signals(
-        t_s=s.t_s[pick], north_m=lp(s.north_m)[pick], east_m=lp(s.east_m)[pick], heading_rad=lp(s.heading_rad)[pick],
-        u=lp(u)[pick], v=lp(v)[pick], r=lp(s.r_rad_s)[pick], du=lp(du)[pick], dv=lp(dv)[pick],
-        dr=lp(s.r_dot_rad_s2)[pick], roll=lp(s.roll_rad)[pick], rudder=lp(s.rudder_rad - rudder_offset_rad)[pick],
-        rps=lp(s.rps)[pick], pitch=lp(s.pitch_ratio)[pick], torque=lp(s.torque_nm)[pick])
-
-
-def _concat(signals: list[Signals]) -> Signals:
-    return Signals(**{name: np.concatenate([getattr(s, name) for s in signals]) for name in Signals.__dataclass_fields__})
-
-
 # ---------------------------------------------------------------- step 1: square
 
 
@@ -157,7 +87,7 @@ def identify_square(trials: list[TrialData], cutoff_rad_s: float, trim_s: float)
     messages = []
     for trial in trials:
         s = trial.smoothed
-        lp = lambda x: _lowpass(s, cutoff_rad_s, x)  # noqa: E731
+        lp = lambda x: lowpass(s, cutoff_rad_s, x)  # noqa: E731
         dt = float(s.t_s[1] - s.t_s[0])
         trim = int(round(trim_s / dt))
         straight = np.abs(lp(s.r_rad_s)) < STRAIGHT_RATE_RAD_S
@@ -195,7 +125,8 @@ def identify_square(trials: list[TrialData], cutoff_rad_s: float, trim_s: float)
         columns = {name: np.concatenate(c) for name, c in cols.items()}
         if not np.any(columns["log_offset_v"]):
             del columns["log_offset_v"]
-        fit = fit_coefficients(columns, y, {name: 0.0 for name in columns}, step="step 1 (square)")
+        fit = fit_coefficients(columns, y, {name: 0.0 for name in columns}, step="step 1 (square)",
+                               max_new_term_error=math.inf)  # no template here: every unknown is new
         fits["current and log"] = fit
         messages += fit.messages
         values.update({name: c.value for name, c in fit.coefficients.items()})
@@ -217,154 +148,6 @@ def estimate_trial_current(trial: TrialData, cutoff_rad_s: float, trim_s: float)
     if "current_north" not in result.values:
         return None
     return result.values["current_north"], result.values["current_east"]
-
-
-# ---------------------------------------------------------------- regressors of eq. 2.2.17
-
-
-def _speed(params: ShipParams, s: Signals) -> np.ndarray:
-    return np.sqrt(s.u**2 + s.v**2 + params.hull.speed_floor_mps**2)
-
-
-def propulsion_terms(params: ShipParams, s: Signals) -> dict[str, np.ndarray]:
-    """Regressors of X_P: model I n|n|, (1-w) u |n|; model II Q, P Q, P^2 Q (Wulder §2.2.2)."""
-    pr = params.propulsion
-    if pr.model == "I":
-        return {"c_u5": s.rps * np.abs(s.rps), "c_u6": (1.0 - pr.wake_fraction) * s.u * np.abs(s.rps)}
-    return {"c_u5": s.torque, "c_u6": s.pitch * s.torque, "c_u7": s.pitch**2 * s.torque}
-
-
-def rudder_force_term(params: ShipParams, s: Signals) -> np.ndarray:
-    """F = V_R^2 sin(alpha_R) of the model (inoue.rudder_inflow) from the measured states and inputs."""
-    f = np.empty_like(s.u)
-    for k in range(len(f)):
-        x_p = inoue.propulsion_accel(params, s.u[k], s.rps[k], s.pitch[k], s.torque[k])
-        u_r, v_r = inoue.rudder_inflow(params, s.u[k], s.v[k], s.r[k], inoue.thrust_per_propeller_n(params, x_p))
-        f[k] = math.hypot(u_r, v_r) * (u_r * math.sin(s.rudder[k]) - v_r * math.cos(s.rudder[k]))
-    return f
-
-
-def _propulsion_accel(params: ShipParams, s: Signals) -> np.ndarray:
-    terms = propulsion_terms(params, s)
-    return sum(getattr(params.propulsion, name) * x for name, x in terms.items())
-
-
-def _resistance_terms(s: Signals) -> dict[str, np.ndarray]:
-    return {"c_u2": s.u, "c_u3": s.u * np.abs(s.u), "c_u4": s.u**3}
-
-
-def _coefficient(params: ShipParams, name: str) -> float:
-    for part in (params.hull, params.rudder, params.propulsion):
-        if hasattr(part, name):
-            return float(getattr(part, name))
-    raise KeyError(name)
-
-
-def with_coefficients(params: ShipParams, values: dict[str, float]) -> ShipParams:
-    """ShipParams with some lumped coefficients replaced."""
-    hull = {k: v for k, v in values.items() if k in HULL_NAMES}
-    rudder = {k: v for k, v in values.items() if k in RUDDER_NAMES}
-    propulsion = {k: v for k, v in values.items() if k in PROPULSION_NAMES}
-    return replace(params, hull=replace(params.hull, **hull), rudder=replace(params.rudder, **rudder),
-                   propulsion=replace(params.propulsion, **propulsion))
-
-
-def disturbance_columns(signals: list[Signals], harmonics: tuple[int, ...], equation: str) -> dict[str, np.ndarray]:
-    """Nuisance regressors for the mean wind and wave-drift load of each trial.
-
-    A load fixed in the earth frame (wind from one direction, waves) seen in body axes is a
-    Fourier series in the heading: lateral wind force ~ sin(gamma), yaw moment ~ sin(2 gamma),
-    gamma = beta_wind - psi (Blendermann 1994 coefficient shapes). Harmonic 0 is a constant.
-    Each trial gets its own columns (zero on the other trials' rows); they are fitted, not reported
-    as ship coefficients.
-    """
-    sizes = [len(s.t_s) for s in signals]
-    columns = {}
-    start = 0
-    for number, (s, n) in enumerate(zip(signals, sizes)):
-        for h in harmonics:
-            parts = [("", np.ones(n))] if h == 0 else [("cos", np.cos(h * s.heading_rad)), ("sin", np.sin(h * s.heading_rad))]
-            for label, values in parts:
-                column = np.zeros(sum(sizes))
-                column[start:start + n] = values
-                columns[f"{equation} load trial {number + 1} {label}{h if h else 'const'}"] = column
-        start += n
-    return columns
-
-
-def _fit(params, columns, y, step, weights=None, nuisance=None) -> FitResult:
-    reference = {name: _coefficient(params, name) for name in columns}
-    columns = dict(columns)
-    for name, column in (nuisance or {}).items():
-        columns[name], reference[name] = column, 0.0
-    return fit_coefficients(columns, y, reference, weights=weights, step=step, nuisance=tuple(nuisance or ()))
-
-
-# ---------------------------------------------------------------- steps 2-4
-
-
-def identify_resistance(params: ShipParams, signals: list[Signals]) -> FitResult:
-    """Step 2 (natural stop, eq. 2.2.19): u' - c_u1 v r - c_u8 F sin(delta) = c_u2 u + c_u3 u|u| + c_u4 u^3,
-    on the samples with the shaft at rest (|n| < 2 % of the maximum, Q < 1 % of the trial's maximum)."""
-    s = _concat(signals)
-    at_rest = (np.abs(s.rps) < 0.02 * params.propulsion.max_rps) & (s.u > 0.05 * params.service_speed_mps)
-    if params.propulsion.model == "II":
-        at_rest &= np.abs(s.torque) < 0.01 * max(float(np.max(np.abs(s.torque))), 1.0)
-    f = rudder_force_term(params, s)
-    y = s.du - params.hull.c_u1 * s.v * s.r - params.rudder.c_u8 * f * np.sin(s.rudder)
-    return _fit(params, _resistance_terms(s), y, "step 2 (natural stop)", weights=at_rest.astype(float))
-
-
-def identify_propulsion(params: ShipParams, signals: list[Signals]) -> FitResult:
-    """Step 3 (gradual stop / acceleration): u' - resistance - c_u1 v r - c_u8 F sin(delta) = X_P terms."""
-    s = _concat(signals)
-    resistance = sum(_coefficient(params, n) * x for n, x in _resistance_terms(s).items())
-    f = rudder_force_term(params, s)
-    y = s.du - resistance - params.hull.c_u1 * s.v * s.r - params.rudder.c_u8 * f * np.sin(s.rudder)
-    moving = (s.u > 0.05 * params.service_speed_mps).astype(float)
-    return _fit(params, propulsion_terms(params, s), y, "step 3 (propulsion)", weights=moving)
-
-
-def manoeuvring_columns(params: ShipParams, s: Signals) -> dict[str, dict[str, np.ndarray]]:
-    """The three regressions of step 4: {equation: {coefficient: column}} (eq. 2.2.17)."""
-    speed = _speed(params, s)
-    f = rudder_force_term(params, s)
-    sd, cd = np.sin(s.rudder), np.cos(s.rudder)
-    v, r, phi = s.v, s.r, s.roll
-    return {
-        "surge": {"c_u1": v * r, "c_u8": f * sd},
-        "sway": {"c_v1": v * speed, "c_v2": r * speed, "c_v3": v * np.abs(v), "c_v4": v * np.abs(r),
-                 "c_v5": r * np.abs(r), "c_v6": f * cd},
-        "yaw": {"c_r1": v * speed, "c_r2": r * speed, "c_r3": v * v * r / speed, "c_r4": v * r * r / speed,
-                "c_r5": r * np.abs(r), "c_r6": phi * speed**2, "c_r7": phi * v * speed,
-                "c_r8": np.abs(phi) * r * speed, "c_r9": f * cd},
-    }
-
-
-def manoeuvring_targets(params: ShipParams, s: Signals) -> dict[str, np.ndarray]:
-    """Left sides of step 4: u' minus resistance and X_P; v' + (m+m_x)/(m+m_y) u r; r'."""
-    resistance = sum(_coefficient(params, n) * x for n, x in _resistance_terms(s).items())
-    ratio = params.hull.surge_mass_kg / params.hull.sway_mass_kg
-    return {"surge": s.du - resistance - _propulsion_accel(params, s), "sway": s.dv + ratio * s.u * s.r, "yaw": s.dr}
-
-
-LOAD_HARMONICS = {"surge": (0, 1), "sway": (0, 1), "yaw": (0, 1, 2)}
-CONSTANT_LOADS = {"surge": (0,), "sway": (0,), "yaw": (0,)}
-SECOND_PASS_LOADS = CONSTANT_LOADS  # with the wind known, a constant per trial (harmonics would absorb rudder terms)
-WIND_PASSES = 2  # steps 2-4 once in calm air, then again with the wind the square needs for that model
-
-
-def identify_manoeuvring(params: ShipParams, signals: list[Signals],
-                         harmonics: dict[str, tuple[int, ...]] | None = LOAD_HARMONICS) -> dict[str, FitResult]:
-    """Step 4 (turning circles, zig-zags): c_u1, c_u8, c_v1..c_v6, c_r1..c_r9 by equation, with the
-    trials' wind/wave-drift loads as nuisance terms of these ``harmonics`` (:func:`disturbance_columns`;
-    None: no load terms)."""
-    s = _concat(signals)
-    moving = (s.u > 0.3 * params.service_speed_mps).astype(float)
-    columns, targets = manoeuvring_columns(params, s), manoeuvring_targets(params, s)
-    return {eq: _fit(params, columns[eq], targets[eq], f"step 4 ({eq})", weights=moving,
-                     nuisance=disturbance_columns(signals, harmonics[eq], eq) if harmonics else None)
-            for eq in columns}
 
 
 # ---------------------------------------------------------------- step 5: validation
@@ -442,6 +225,14 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
     checked = by_kind[5]
     if not checked:
         messages.append("step 5: no Williamson trial — the identified model is not validated")
+    surge_only = with_coefficients(template, {n: c.value for step in pass_steps if step.step in (2, 3)
+                                              for fit in step.fits.values() for n, c in fit.coefficients.items()})
+    surge_wind = (fit_steady_wind(surge_only, square_signals, current) or CALM) if square_signals else CALM
+    for t in checked:  # how much of the gain is steps 2-3 (speed) and how much step 4 (turning)
+        s = signals[t.label]
+        predictions[t.label]["template + steps 2-3"] = predict(surge_only, s, start_index(t, s),
+                                                                per_trial_current.get(t.label, current), surge_wind,
+                                                                average_samples=average)
     steps.append(StepResult(5, "validation (Williamson turns)", [t.label for t in checked], {}, []))
     report("done", 1.0)
     return Identification(params, template, steps, current, offset, {t.label: predictions[t.label] for t in checked},

@@ -19,8 +19,12 @@ Around that:
   1/sqrt(5000) = 1.4 % of it) because a template value kept for a column that is merely strongly
   collinear biases the coefficients fitted beside it by the template's error (≈30 %, Wulder §3);
   the standard errors, inflated by sqrt(VIF), say how well each fitted coefficient is determined.
-  Measured on the simulated Mariner trials: a limit of 200 kept c_v2 (-68 %) and c_r3 (-67 %)
-  at the template and the identified model ended its Williamson turn 6.9 L off; 5000 gives 0.13 L.
+  Measured on the simulated Mariner trial day (tests/test_sysid.py): with a limit of 200 the
+  identified model reaches the final course of its Williamson turn 1.4 L off (heading RMS 6°),
+  with 5000 0.08 L (0.9°).
+* A term the template lacks (template value 0, e.g. the heel terms of an empirical set) is added
+  only when the trials determine it: while the worst such fitted term has a standard error above
+  ``max_new_term_error`` (50 %) of its value, it is set back to 0 and the rest fitted again.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
 MAX_VIF = 5000.0
+MAX_NEW_TERM_ERROR = 0.5
 MIN_CONTRIBUTION = 0.02
 
 
@@ -105,7 +110,8 @@ def variance_inflation(x: np.ndarray) -> np.ndarray:
 
 def fit_coefficients(columns: dict[str, np.ndarray], y: np.ndarray, reference: dict[str, float],
                      max_vif: float = MAX_VIF, min_contribution: float = MIN_CONTRIBUTION,
-                     weights: np.ndarray | None = None, step: str = "", nuisance: tuple[str, ...] = ()) -> FitResult:
+                     weights: np.ndarray | None = None, step: str = "", nuisance: tuple[str, ...] = (),
+                     max_new_term_error: float = MAX_NEW_TERM_ERROR) -> FitResult:
     """Least squares y = sum_j c_j x_j with the excitation checks of the module docstring.
 
     ``reference`` holds the template value of every column (kept for a column that is not excited).
@@ -145,24 +151,22 @@ def fit_coefficients(columns: dict[str, np.ndarray], y: np.ndarray, reference: d
         partner = _most_correlated(x_all, j, fitted)
         reasons[j] = f"collinear (VIF {vif[worst]:.3g} > {max_vif:.0f})" + (
             f", mostly with {names[partner]}" if partner is not None else "")
-    rhs = y_w - sum((reference[names[j]] * x_all[:, j] for j in reasons), np.zeros_like(y_w))
+    while True:
+        rhs = y_w - sum((reference[names[j]] * x_all[:, j] for j in reasons), np.zeros_like(y_w))
+        solution = _solve(x_all, rhs, fitted)
+        relative = {k: solution.errors[k] / abs(solution.values[k]) if solution.values[k] else math.inf
+                    for k, j in enumerate(fitted) if reference[names[j]] == 0.0 and j not in nuisance}
+        worst = max(relative, key=relative.get, default=None)
+        if worst is None or relative[worst] <= max_new_term_error:
+            break
+        reasons[fitted.pop(worst)] = (f"a term the template lacks, not determined by the trials (standard error "
+                                      f"{100 * relative[worst]:.0f} % of the value, > {100 * max_new_term_error:.0f} %)")
     values = {names[j]: reference[names[j]] for j in reasons}
-    errors: dict[str, float] = {}
-    condition = math.nan
-    residual = rhs
-    n_eff = float(len(y_w))
+    values.update({names[j]: float(solution.values[k]) for k, j in enumerate(fitted)})
+    errors = {names[j]: float(solution.errors[k]) for k, j in enumerate(fitted)}
+    residual, n_eff, condition = solution.residual, solution.n_effective, solution.condition_number
     if fitted:
-        x = x_all[:, fitted]
-        solution, *_ = np.linalg.lstsq(x, rhs, rcond=None)
-        residual = rhs - x @ solution
-        n_eff = effective_sample_count(residual)
-        s2 = float(residual @ residual) / max(len(residual) - len(fitted), 1)
-        norms = np.linalg.norm(x, axis=0)
-        condition = float(np.linalg.cond(x / norms))
-        covariance = np.linalg.inv(x.T @ x) * s2 * len(residual) / max(n_eff, 1.0)
-        for k, j in enumerate(fitted):
-            values[names[j]] = float(solution[k])
-            errors[names[j]] = float(math.sqrt(max(covariance[k, k], 0.0)))
+        vif_of.update(zip(fitted, map(float, variance_inflation(x_all[:, fitted]))))
     coefficients = {
         n: CoefficientFit(n, values[n], errors.get(n, math.nan), reference[n], j not in reasons,
                           reasons.get(j, ""), vif_of.get(j, math.nan))
@@ -171,6 +175,29 @@ def fit_coefficients(columns: dict[str, np.ndarray], y: np.ndarray, reference: d
                 for j, n in enumerate(names) if j in reasons]
     return FitResult(coefficients, float(np.sqrt(np.mean(residual**2))) if len(residual) else math.nan,
                      signal_rms, condition, int(len(y_w)), n_eff, messages)
+
+
+@dataclass(frozen=True)
+class _Solution:
+    values: np.ndarray
+    errors: np.ndarray
+    residual: np.ndarray
+    n_effective: float
+    condition_number: float
+
+
+def _solve(x_all: np.ndarray, rhs: np.ndarray, fitted: list[int]) -> _Solution:
+    """Least squares on the ``fitted`` columns; standard errors inflated by the residuals' autocorrelation."""
+    if not fitted:
+        return _Solution(np.empty(0), np.empty(0), rhs, float(len(rhs)), math.nan)
+    x = x_all[:, fitted]
+    solution, *_ = np.linalg.lstsq(x, rhs, rcond=None)
+    residual = rhs - x @ solution
+    n_eff = effective_sample_count(residual)
+    s2 = float(residual @ residual) / max(len(residual) - len(fitted), 1)
+    condition = float(np.linalg.cond(x / np.linalg.norm(x, axis=0)))
+    covariance = np.linalg.inv(x.T @ x) * s2 * len(residual) / max(n_eff, 1.0)
+    return _Solution(solution, np.sqrt(np.maximum(np.diag(covariance), 0.0)), residual, n_eff, condition)
 
 
 def _most_correlated(x: np.ndarray, j: int, others: list[int]) -> int | None:
