@@ -390,7 +390,8 @@ def test_report_is_written_and_states_the_comparison(identified, ship_name):
         for fit in step.fits.values():
             for c in fit.coefficients.values():
                 if not c.excited and " load " not in c.name:
-                    assert f"| {c.name} |" in text and f"template kept: {c.reason}" in text
+                    assert f"{c.name} not excited — {c.reason}" in text  # the messages
+                    assert step.step == 1 or f"| {c.name} |" in text and f"template kept: {c.reason}" in text
     assert "template + steps 2-3" in text
     assert any(p.suffix == ".png" for p in report_dir.iterdir())
     assert tomllib.loads(result.out_path.read_text())["hull"]["length_m"] == pytest.approx(result.params.length_m)

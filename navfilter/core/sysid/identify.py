@@ -43,6 +43,8 @@ STEP_TRIALS = {1: ("square",), 2: ("natural-stop",), 3: ("gradual-stop", "accele
                4: ("turning-circle", "zigzag"), 5: ("williamson",)}
 SECOND_PASS_LOADS = CONSTANT_LOADS  # with the wind known, a constant per trial (harmonics would absorb rudder terms)
 WIND_PASSES = 2  # steps 2-4 once in calm air, then again with the wind the square needs for that model
+
+
 @dataclass(frozen=True)
 class StepResult:
     """What one step did: its fits (by equation), the trials it used and its messages."""

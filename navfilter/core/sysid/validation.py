@@ -77,7 +77,10 @@ def _ground_velocity_body(u, v, heading, current_ne):
 
 
 def wind_load(params: ShipParams, heading_rad: float, u: float, v: float, current_ne, wind) -> np.ndarray:
-    """[X, Y, N] of a true wind (speed m/s, from rad) on the ship file's windage at one state."""
+    """[X, Y, N] of a true wind (speed m/s, from rad) on the ship file's windage at one state.
+
+    ``CALM`` (speed exactly 0) means no air load at all: without a wind estimate the ship's own air
+    drag stays in the fitted resistance, as it did in the fit."""
     if wind[0] == 0.0:
         return np.zeros(3)
     u_g, v_g = _ground_velocity_body(u, v, heading_rad, current_ne)
