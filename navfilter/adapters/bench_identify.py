@@ -36,7 +36,7 @@ OUTAGE_LENGTHS_S = (60.0, 300.0)
 def simulate_trial_day(tmp: Path, ship_name: str) -> list[Path]:
     """The standard trials of one identification day (``TRIAL_PLAN``, ``TRIAL_DAY``), one MCAP each."""
     return [simulate(tmp, f"{ship_name}-{i}-{trial}", ship_name=ship_name, trial=trial,
-                     rudder_rad=math.radians(rudder or 20), seed=10 + i, heading_rad=math.radians(30.0 * i),
+                     rudder_rad=math.radians(rudder), seed=10 + i, heading_rad=math.radians(30.0 * i),
                      **TRIAL_DAY)
             for i, (trial, rudder) in enumerate(TRIAL_PLAN)]
 
