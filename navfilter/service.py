@@ -19,18 +19,18 @@ Bad input is counted (health ``decode_rejections`` and per input key) and logged
 Logs are JSON lines on stderr. SIGTERM/SIGINT: inputs closed, the pending measurements fused, outputs
 and a last health published, session closed, exit 0.
 
-Latency: a sample is decoded, fused and its outputs published in the zenoh callback that delivers
-it (as zenoh's own ping-pong examples do), under one lock shared with the main loop's clock ticks
-and health messages; a queue between the callback and a worker thread would add a thread wake-up
-(on an idle 2-vCPU machine about 0.1-0.5 ms) to every sample. Subscribers and publishers use
-reliable transport with congestion control BLOCK, so a slow step back-pressures the sender
-instead of dropping samples.
+Threads: the zenoh callback only time-stamps a sample and puts it on an unbounded queue; it runs
+in zenoh's receiving thread (``indirect=False``), because the default hand-over to a Python thread
+can drop samples when that thread lags. The main loop takes samples off the queue, fuses them and
+publishes. (Fusing inside the callback saves one thread wake-up, ~0.05 ms, but a slow step then
+back-pressures the link, and under load samples were lost: measured, so not done.)
 """
 
 from __future__ import annotations
 
 import json
 import math
+import queue
 import sys
 import threading
 import time
@@ -268,8 +268,7 @@ class Daemon:
         self.stream = make_stream(config.ship, config.suite, config.filter_options(), config.fusion_delay_s,
                                   config.datum, max_clock_offset_s=config.max_clock_offset_s, max_pending=20_000)
         self._live = config.clock == "arrival"
-        self._lock = threading.Lock()  # one sample, tick or health message at a time (module docstring)
-        self._pubs: dict = {}
+        self._samples: queue.SimpleQueue = queue.SimpleQueue()
         self._latest_state: bytes | None = None
         self._config_json = json.dumps(finite_json(config.as_dict())).encode()
         self.counters = Counter()
@@ -285,13 +284,7 @@ class Daemon:
 
     # ----------------------------------------------------------------------------------- zenoh
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        item = (self.clock(), str(sample.key_expr), sample.payload.to_bytes())
-        with self._lock:
-            try:
-                self._process(item, self._pubs)
-            except Exception as err:  # never let a bug escape into zenoh's thread: count it, log it, go on
-                self.counters["internal_errors"] += 1
-                self.log("error", "internal_error", key=item[1], error=repr(err))
+        self._samples.put((self.clock(), str(sample.key_expr), sample.payload.to_bytes()))
 
     def _on_query(self, payload: Callable[[], bytes | None], key: str):
         def reply(query: zenoh.Query) -> None:
@@ -305,19 +298,15 @@ class Daemon:
     def run(self, stop: threading.Event, on_ready: Callable[[], None] | None = None) -> Counter:
         """Serve until ``stop`` is set; returns the counters. Closes nothing it did not open."""
         prefix, s = self.config.prefix, self.session
-        # REMOTE: its own subscription nmea/* must not receive nmea/out (that would re-enter the callback lock)
+        # REMOTE: the daemon's own subscription nmea/* does not receive its nmea/out
         block = dict(congestion_control=zenoh.CongestionControl.BLOCK, allowed_destination=zenoh.Locality.REMOTE)
-        # express: the state goes out at once instead of waiting in a batch (latency, module docstring)
-        pubs = self._pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON,
-                                                          **block),
+        pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "health": s.declare_publisher(health_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "nmea": s.declare_publisher(nmea_out_key(prefix), encoding=zenoh.Encoding.TEXT_PLAIN, **block)}
         queryables = [s.declare_queryable(state_key(prefix), self._on_query(lambda: self._latest_state,
                                                                             state_key(prefix))),
                       s.declare_queryable(config_key(prefix), self._on_query(lambda: self._config_json,
                                                                              config_key(prefix)))]
-        # indirect=False: the callback runs in zenoh's receiving thread, so a slow step back-pressures the
-        # sender over TCP; the default (a hand-over to a Python thread) drops samples when the callback lags
         subscribers = [s.declare_subscriber(f"{prefix}/{channel}/*",
                                             zenoh.handlers.Callback(self._on_sample, indirect=False))
                        for channel in (NMEA, JSON)]
@@ -328,20 +317,23 @@ class Daemon:
         tick_s = 1.0 / self.config.state_rate_hz
         next_health = self.clock()
         try:
-            while not stop.wait(tick_s):
-                with self._lock:
+            while not stop.is_set():
+                try:
+                    self._process(self._samples.get(timeout=tick_s), pubs)
+                except queue.Empty:
                     if self._live:
                         self._publish(self.stream.tick(self.clock()), pubs)
-                    changed = self._changed()  # always evaluated: it keeps the last signature
-                    if changed or self.clock() >= next_health:
-                        self._publish_health(pubs["health"])
-                        next_health = self.clock() + 1.0 / self.config.health_rate_hz
+                changed = self._changed()  # always evaluated: it keeps the last signature
+                if changed or self.clock() >= next_health:
+                    self._publish_health(pubs["health"])
+                    next_health = self.clock() + 1.0 / self.config.health_rate_hz
         finally:
             for subscriber in subscribers:
                 subscriber.undeclare()
-            with self._lock:  # after any callback still running
-                self._publish(self.stream.flush(), pubs)
-                self._publish_health(pubs["health"], final=True)
+            while not self._samples.empty():
+                self._process(self._samples.get_nowait(), pubs)
+            self._publish(self.stream.flush(), pubs)
+            self._publish_health(pubs["health"], final=True)
             time.sleep(_LINGER_S)
             token.undeclare()
             for declared in (*queryables, *pubs.values()):
@@ -435,7 +427,7 @@ class Daemon:
             "counters": {"samples": self.counters["samples"], "lines": counts.lines,
                          "json_messages": counts.json_messages, "states": self.counters["states"],
                          "nmea_out": self.counters["nmea_out"], "health": self.counters["health"],
-                         "internal_errors": self.counters["internal_errors"]},
+                         "queue": self._samples.qsize()},
             "latency_ms": _percentiles_ms(self._latency_s), "uptime_s": now - self._started})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
