@@ -166,7 +166,7 @@ def _monte_carlo(tmp: Path, out, runs: int) -> None:
             nees_runs[group].append(float(np.mean(values[ok])))
         for name, h in nav.health_report()["sources"].items():
             if h["mean_nis_per_dof"] is not None:
-                nis_runs.setdefault(name, []).append(h["mean_nis_per_dof"])
+                nis_runs.setdefault((name, h["dof"]), []).append(h["mean_nis_per_dof"])
         path.unlink()
     for group, values in nees_runs.items():
         if values:
@@ -175,8 +175,14 @@ def _monte_carlo(tmp: Path, out, runs: int) -> None:
             mean = float(np.mean(values))
             out(f"  NEES {group:13s} {mean:6.2f} (dof {dof}); 95 % band of a {len(values)}-run mean "
                 f"[{lo:.2f}, {hi:.2f}] -> {'inside' if lo <= mean <= hi else 'OUTSIDE'}")
-    for name, values in sorted(nis_runs.items()):
-        out(f"  NIS/dof {name:24s} {np.mean(values):5.2f}")
+    # NIS per sensor: the same criterion as NEES — each run's time average is taken as one chi2(dof) draw and
+    # the band is that of the mean of the runs (chi2_band(dof, runs)), divided by dof for the per-dof figure.
+    # It is loose: a time average over hundreds of correlated innovations is far tighter than one draw.
+    for (name, dof), values in sorted(nis_runs.items()):
+        lo, hi = (b / dof for b in evaluation.chi2_band(dof, len(values)))
+        mean = float(np.mean(values))
+        out(f"  NIS/dof {name:24s} {mean:5.2f} (dof {dof}); 95 % band of a {len(values)}-run mean "
+            f"[{lo:.2f}, {hi:.2f}] -> {'inside' if lo <= mean <= hi else 'OUTSIDE'}")
 
 
 def bench_accuracy(runs: int = 20, out=print, parts=("accuracy", "outages", "failures", "consistency")) -> None:

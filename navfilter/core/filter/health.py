@@ -56,6 +56,7 @@ class SourceHealth:
             "rejections": dict(self.rejections),
             "mean_nis": self.nis_sum / self.nis_count if self.nis_count else None,
             "mean_nis_per_dof": self.nis_sum / self.nis_dof_sum if self.nis_dof_sum else None,
+            "dof": round(self.nis_dof_sum / self.nis_count) if self.nis_count else None,
             "age_s": t_s - self.last_received_s if math.isfinite(self.last_received_s) else None,
         }
 

@@ -12,6 +12,9 @@ State x (index S), SI units:
     rudder_offset                 mean rudder-indicator offset (random constant)
     force_u, force_v, force_r     unmodelled slowly varying accelerations (wind, wave drift): bias states of
                                   the ship model (Fossen 2021 §13: first-order Gauss-Markov), used only with it
+    wave_yaw, wave_yaw_rate       first-order wave-induced yaw psi_w and its rate r_w: a second-order shaping
+                                  filter psi_w'' + 2 zeta w0 psi_w' + w0^2 psi_w = w (Fossen 2021 §10.2.4), so the
+                                  compass and ROT see psi + psi_w and r + r_w while psi and r stay low-frequency
 
 Process model: the adapted Inoue model (eq. 2.2.17) driven by the measured rudder (minus the
 offset state), shaft speed, pitch and torque ("model"), or a constant-velocity, constant-turn
@@ -57,6 +60,8 @@ class S(IntEnum):
     FORCE_U = 17
     FORCE_V = 18
     FORCE_R = 19
+    WAVE_YAW = 20
+    WAVE_YAW_RATE = 21
 
 
 N_STATES = len(S)
@@ -88,6 +93,17 @@ class ProcessNoise:
     force_surge_sigma_mps2: float = 0.01  # 10 m/s head wind on a 42 m ship: ~0.005 m/s^2
     force_sway_sigma_mps2: float = 0.01
     force_yaw_sigma_rad_s2: float = 5e-4
+    wave_yaw_sigma_rad: float = math.radians(0.3)  # nominal; the ROT innovations scale its variance (navigator)
+    wave_yaw_period_s: float = 8.0  # w0 = 2 pi / T: a typical encounter period of the wave yaw
+    wave_yaw_damping: float = 0.1  # measured: 0.3 makes the yaw too unpredictable for its variance
+
+    @property
+    def wave_yaw_omega_rad_s(self) -> float:
+        return 2.0 * math.pi / self.wave_yaw_period_s
+
+    def wave_yaw_rate_q(self) -> float:
+        """Spectral density of w that gives var(psi_w) = sigma^2: q = 4 zeta w0^3 sigma^2."""
+        return 4.0 * self.wave_yaw_damping * self.wave_yaw_omega_rad_s**3 * self.wave_yaw_sigma_rad**2
 
 
 @dataclass
@@ -99,6 +115,7 @@ class Inputs:
     pitch_ratio: float | None = None
     torque_nm: float | None = None
     roll_lf_rad: float = 0.0
+    wave_variance_scale: float = 1.0  # adapted wave-yaw variance / the nominal (from the ROT innovations)
     t_rudder_s: float = -math.inf
     t_propulsion_s: float = -math.inf
 
@@ -137,7 +154,22 @@ class ProcessModel:
         q[S.FORCE_U] = 2.0 * n.force_surge_sigma_mps2**2 / n.force_tau_s
         q[S.FORCE_V] = 2.0 * n.force_sway_sigma_mps2**2 / n.force_tau_s
         q[S.FORCE_R] = 2.0 * n.force_yaw_sigma_rad_s2**2 / n.force_tau_s
+        q[S.WAVE_YAW_RATE] = n.wave_yaw_rate_q()
         return np.diag(q)
+
+    def spectral_densities(self, model_based: bool, inputs: Inputs) -> np.ndarray:
+        """Qc with the wave-yaw part scaled by the adapted wave variance."""
+        qc = self._qc[model_based]
+        if inputs.wave_variance_scale == 1.0:
+            return qc
+        qc = qc.copy()
+        qc[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] *= inputs.wave_variance_scale
+        return qc
+
+    def wave_yaw_acceleration(self, x: np.ndarray) -> float:
+        """r_w' = -w0^2 psi_w - 2 zeta w0 r_w (the mean of the shaping filter)."""
+        w0 = self.noise.wave_yaw_omega_rad_s
+        return -w0 * w0 * x[S.WAVE_YAW] - 2.0 * self.noise.wave_yaw_damping * w0 * x[S.WAVE_YAW_RATE]
 
     def ship_inputs(self, x, inputs: Inputs) -> tuple[float, float, float, float]:
         return (inputs.rudder_rad - x[S.RUDDER_OFFSET], inputs.rps or 0.0, inputs.pitch_ratio or 0.0,
@@ -184,6 +216,8 @@ class ProcessModel:
             dx[i] = -inv_tau_f * x[i]
             if with_jacobian:
                 a[i, i] = -inv_tau_f
+        dx[S.WAVE_YAW] = x[S.WAVE_YAW_RATE]
+        dx[S.WAVE_YAW_RATE] = self.wave_yaw_acceleration(x)
         dx[S.GPS_BIAS_N] = -self.gps_inv_tau * x[S.GPS_BIAS_N]
         dx[S.GPS_BIAS_E] = -self.gps_inv_tau * x[S.GPS_BIAS_E]
         # gyrocompass loop driven by the steady speed error of the northward ground speed
@@ -195,6 +229,10 @@ class ProcessModel:
         if with_jacobian:
             a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -inv_tau_c
             a[S.GPS_BIAS_N, S.GPS_BIAS_N] = a[S.GPS_BIAS_E, S.GPS_BIAS_E] = -self.gps_inv_tau
+            w0 = self.noise.wave_yaw_omega_rad_s
+            a[S.WAVE_YAW, S.WAVE_YAW_RATE] = 1.0
+            a[S.WAVE_YAW_RATE, S.WAVE_YAW] = -w0 * w0
+            a[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] = -2.0 * self.noise.wave_yaw_damping * w0
             a[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1, S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = self.loop
             g = self.loop_drive * gyrocompass.speed_error_gradient(v_north, self.lat_rad)
             a[S.GYRO_LOOP_RATE, S.HEADING] = g * (-u * sh - v * ch)
@@ -212,5 +250,5 @@ class ProcessModel:
     def propagate_covariance(self, x: np.ndarray, p: np.ndarray, inputs: Inputs, model_based: bool, dt: float):
         """P(t + dt) = F P F^T + Q with F, Q from A at x (Van Loan), for the accumulated interval dt."""
         _, a = self.derivative(x, inputs, model_based, with_jacobian=True)
-        f, q = van_loan_discretise(a, self._qc[model_based], dt)
+        f, q = van_loan_discretise(a, self.spectral_densities(model_based, inputs), dt)
         return predict_covariance(p, f, q)

@@ -36,7 +36,8 @@ CALIBRATION_STATES = (S.CURRENT_N, S.CURRENT_E, S.GPS_BIAS_N, S.GPS_BIAS_E, S.GY
 """Slow sensor and disturbance states: held during the alignment after start-up, so a poor initial
 guess of position, heading or speed is not absorbed by them (Wulder 7.3.2.3: initial errors)."""
 GYRO_CONSIDERED = tuple(i for i in S if i not in (S.HEADING, S.R, S.GYRO_BIAS, S.GYRO_LOOP, S.GYRO_LOOP_RATE,
-                                                  S.V, S.FORCE_V, S.FORCE_R, S.RUDDER_OFFSET))
+                                                  S.V, S.FORCE_V, S.FORCE_R, S.RUDDER_OFFSET, S.WAVE_YAW,
+                                                  S.WAVE_YAW_RATE))
 """States a gyrocompass update does not correct (Schmidt consider states): heading and rate carry no usable
 information about position, surge speed, current or the log and GPS errors, and the coloured wave yaw in
 them would otherwise leak into those through the model's correlations during dead reckoning. They do correct
@@ -80,7 +81,8 @@ class FilterOptions:
     # jump is believed; a 200 m jump for 30 s is not)
     alignment_s: float = 60.0  # after start-up the calibration states are held (considered, not estimated)
     noise_adaptation_gain: float = 0.02
-    noise_scale_max: float = 25.0
+    noise_scale_range: tuple[float, float] = (1.0, 25.0)  # unmodelled-motion variance / its nominal
+    wave_scale_range: tuple[float, float] = (0.01, 100.0)  # wave-yaw variance / its nominal (0.3 deg)^2
     initial_state: dict | None = None  # overrides of the first state (tests: start from a poor guess)
     extra_variance: dict = field(default_factory=dict)  # "<source>:<kind>" -> variance added to R (e.g. a
     # quantised heading: step^2 / 12), for devices whose error the sensor TOML does not describe
@@ -114,7 +116,8 @@ class Navigator:
     def __init__(self, ship: ShipParams, suite: SensorSuite, datum: Datum, options: FilterOptions = FilterOptions()):
         self.ship, self.suite, self.datum, self.options = ship, suite, datum, options
         self.process = ProcessModel(ship, suite, options.noise, datum.lat_rad)
-        self.measurements = MeasurementModels(suite, datum, options.inflation)
+        self.measurements = MeasurementModels(suite, datum, options.inflation, options.noise.wave_yaw_omega_rad_s,
+                                              options.noise.wave_yaw_damping)
         self.vru = VruFilter(suite.vru)
         self.health = HealthMonitor(options.health, options.timeouts_s)
         self.inputs = Inputs()
@@ -145,6 +148,7 @@ class Navigator:
         self._ceiling[[S.HEADING]] = math.pi**2
         self._ceiling[[S.U, S.V]] = 100.0
         self._ceiling[[S.CURRENT_N, S.CURRENT_E]] = 25.0
+        self._ceiling[[S.WAVE_YAW, S.WAVE_YAW_RATE]] = math.radians(20.0) ** 2
 
     # ----------------------------------------------------------------------------- input side
     def push(self, m: Measurement) -> None:
@@ -359,7 +363,7 @@ class Navigator:
         stream = (m.source, m.kind)
         scale = self._noise_scale.get(stream, 1.0)
         aligning = m.t_meas_s - self._t_initialised < self.options.alignment_s
-        r = model.R * scale
+        r = model.R if model.motion is None else model.R + scale * model.motion
         extra = self.options.extra_variance.get(f"{m.source}:{m.kind.value}")
         if extra:
             r = r + np.eye(len(model.z)) * extra
@@ -367,7 +371,11 @@ class Navigator:
         if m.kind in (Kind.HEADING, Kind.RATE_OF_TURN):
             frozen = tuple(sorted(set(frozen) | set(GYRO_CONSIDERED)))
         x, p, innovation = ekf.update(self.x, self.p, model.z, model.h, model.H, r, model.angle_rows, gate, frozen)
-        self._adapt_noise(stream, scale, innovation, gate)
+        if m.kind is Kind.RATE_OF_TURN:
+            self.inputs.wave_variance_scale = self._adapted(self.inputs.wave_variance_scale, innovation, gate,
+                                                            self.options.wave_scale_range)
+        elif model.motion is not None:
+            self._noise_scale[stream] = self._adapted(scale, innovation, gate, self.options.noise_scale_range)
         if not innovation.accepted:
             reason = {"gate": Reason.GATE, "singular": Reason.SINGULAR}.get(innovation.reason, Reason.NON_FINITE)
             self.health.rejected(health, reason)
@@ -405,17 +413,19 @@ class Navigator:
         health.consecutive_rejections = 0
         outputs.append(Output("event", m.t_meas_s, {"event": "covariance_reset", "stream": f"{m.source}:{m.kind.value}"}))
 
-    def _adapt_noise(self, stream, scale: float, innovation, gate: float | None) -> None:
-        """Innovation-based noise adaptation (Mehra 1972, covariance matching): motion the LF model does not
-        carry (wave yaw, antenna sway) shows as NIS > 1; R is scaled within [1, max] of its nominal value.
-        Gated innovations count at the gate value, so a too-small R cannot lock itself out; a real outlier
-        moves the scale by at most one gain step."""
+    def _adapted(self, scale: float, innovation, gate: float | None, bounds: tuple[float, float]) -> float:
+        """Innovation-based noise adaptation (Mehra 1972, covariance matching): the mean NIS per dof is driven
+        to 1 by scaling the one uncertain part of the innovation covariance — the unmodelled-motion variance of
+        a stream (wave surge, sway, heave: sea-state dependent, nominal in NoiseInflation; the device's own
+        noise is known and never scaled), or for the ROT the wave-yaw process noise (the wave yaw is a state).
+        Gated innovations count at the gate value, so a too-small variance cannot lock itself out; a real
+        outlier moves the scale by at most one gain step."""
         gain = self.options.noise_adaptation_gain
         if gain <= 0.0 or not math.isfinite(innovation.nis):
-            return
+            return scale
         nis = min(innovation.nis, gate) if gate is not None else innovation.nis
         ratio = nis / innovation.dof
-        self._noise_scale[stream] = min(max(scale * (1.0 + gain * (ratio - 1.0)), 1.0), self.options.noise_scale_max)
+        return min(max(scale * (1.0 + gain * (ratio - 1.0)), bounds[0]), bounds[1])
 
     def _try_initialise(self, m: Measurement, health, outputs) -> None:
         """Wulder 7.3.2.3: start from the first valid position and heading, with a wide covariance."""
@@ -453,6 +463,8 @@ class Navigator:
         var[S.FORCE_U] = noise.force_surge_sigma_mps2**2
         var[S.FORCE_V] = noise.force_sway_sigma_mps2**2
         var[S.FORCE_R] = noise.force_yaw_sigma_rad_s2**2
+        var[S.WAVE_YAW] = noise.wave_yaw_sigma_rad**2
+        var[S.WAVE_YAW_RATE] = (noise.wave_yaw_omega_rad_s * noise.wave_yaw_sigma_rad) ** 2
         self.x, self.p, self.t_s = x, np.diag(var), m.t_meas_s
         self._t_initialised = m.t_meas_s
         period = self.options.output_period_s
@@ -488,6 +500,8 @@ class Navigator:
             "lat_rad": lat, "lon_rad": lon, "north_m": float(x[S.NORTH]), "east_m": float(x[S.EAST]),
             "heading_rad": float(x[S.HEADING]), "sog_mps": math.hypot(v_n, v_e), "cog_rad": math.atan2(v_e, v_n),
             "u_mps": float(x[S.U]), "v_mps": float(x[S.V]), "r_radps": float(x[S.R]),
+            "heading_total_rad": float(wrap_pi(x[S.HEADING] + x[S.WAVE_YAW])),
+            "r_total_radps": float(x[S.R] + x[S.WAVE_YAW_RATE]), "wave_yaw_rad": float(x[S.WAVE_YAW]),
             "current_n_mps": float(x[S.CURRENT_N]), "current_e_mps": float(x[S.CURRENT_E]),
             "roll_rad": e.roll_rad, "pitch_rad": e.pitch_rad, "heave_m": e.heave_m,
             "sigma_north_m": float(sd[S.NORTH]), "sigma_east_m": float(sd[S.EAST]),

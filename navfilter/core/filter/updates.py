@@ -3,8 +3,12 @@
 Each uses the sensor module that also simulates the device (one model, two uses):
 GPS position (lever arm rotated by heading and the VRU's roll/pitch, plus the coloured bias
 state), GPS velocity over ground at the antenna, gyrocompass heading (settle bias + ballistic
-speed error + Schuler-loop state), rate of turn, speed log at its lever arm with scale and
-offset states.
+speed error + Schuler-loop state + wave yaw), rate of turn (low-frequency plus wave yaw rate), speed log
+at its lever arm with scale and offset states.
+
+R is split in two: the device's own white noise (from its sensor module: fixed, never adapted) and
+``motion``, the nominal variance of the motion the state does not carry (wave-band surge, sway, heave
+and antenna sway); the navigator scales only the latter by the innovations (covariance matching).
 """
 
 from __future__ import annotations
@@ -27,8 +31,9 @@ class MeasurementModel:
     z: np.ndarray
     h: np.ndarray
     H: np.ndarray
-    R: np.ndarray
+    R: np.ndarray  # the device's noise
     angle_rows: tuple[int, ...] = ()
+    motion: np.ndarray | None = None  # nominal unmodelled-motion variance (adapted); None: none
 
 
 @dataclass
@@ -42,18 +47,23 @@ class Attitude:
 
 @dataclass(frozen=True)
 class NoiseInflation:
-    """Extra variance for motions the LF state does not carry (first-order wave motion)."""
+    """Nominal variance of motions no state carries (first-order wave surge, sway, heave and the antenna's
+    and log's wave velocity); scaled in [0, max] by the innovations. The wave yaw is a state, not noise."""
 
     position_m2: float = 0.04
     velocity_m2_s2: float = 0.01
-    heading_rad2: float = math.radians(0.1) ** 2
-    rate_rad2_s2: float = math.radians(0.1) ** 2
-    water_speed_m2_s2: float = 0.01
+    heading_rad2: float = math.radians(0.03) ** 2  # ballistic deflection by the wave velocity over ground
+    # (0.8 x 0.2 deg per m/s x ~0.15 m/s) and the time-correlated part of the 0.1 deg rounding
+    rate_rad2_s2: float = math.radians(0.05) ** 2  # not adapted (the ROT's innovations set the wave yaw):
+    # the follow-up lag of the low-frequency yaw acceleration (tau r', up to 0.1 deg/s in a zig-zag), vibration
+    water_speed_m2_s2: float = 0.0025
 
 
 class MeasurementModels:
-    def __init__(self, suite: SensorSuite, datum: Datum, inflation: NoiseInflation = NoiseInflation()):
+    def __init__(self, suite: SensorSuite, datum: Datum, inflation: NoiseInflation = NoiseInflation(),
+                 wave_omega_rad_s: float = 2.0 * math.pi / 8.0, wave_damping: float = 0.3):
         self.suite, self.datum, self.inflation = suite, datum, inflation
+        self.wave_omega, self.wave_damping = wave_omega_rad_s, wave_damping
         gyro = suite.gyrocompass
         self.ballistic = 0.0 if (gyro is None or gyro.speed_corrected) else gyro.ballistic_fraction
 
@@ -79,10 +89,11 @@ class MeasurementModels:
         hm[0, S.NORTH] = hm[1, S.EAST] = 1.0
         hm[0, S.GPS_BIAS_N] = hm[1, S.GPS_BIAS_E] = 1.0
         hm[:, S.HEADING] = d_offset
-        variance = gnss.position_noise_variance(params) + self.inflation.position_m2
+        variance = gnss.position_noise_variance(params)
         if m.values.get("from_rmc"):
             variance *= 4.0  # RMC rounds to 1e-4 minutes less often; used only without GGA
-        return MeasurementModel(np.array([float(north), float(east)]), h, hm, np.eye(2) * variance)
+        return MeasurementModel(np.array([float(north), float(east)]), h, hm, np.eye(2) * variance,
+                                motion=np.eye(2) * self.inflation.position_m2)
 
     def _ground_velocity(self, m, x, att):
         if "cog_rad" not in m.values or "sog_mps" not in m.values:
@@ -90,7 +101,8 @@ class MeasurementModels:
         params = self.suite.gps or gnss.GnssParams()
         sog, cog = m.values["sog_mps"], m.values["cog_rad"]
         z = np.array([sog * math.cos(cog), sog * math.sin(cog)])
-        psi, u, v, r = x[S.HEADING], x[S.U], x[S.V], x[S.R]
+        psi, u, v = x[S.HEADING], x[S.U], x[S.V]
+        r = x[S.R] + x[S.WAVE_YAW_RATE]  # the antenna moves with the total yaw rate
         lx, ly, lz = params.lever_arm_m
         # body velocity of the antenna: [u, v] + omega x l, omega = [p, 0, r]
         ub = u - r * ly
@@ -102,9 +114,10 @@ class MeasurementModels:
         hm[0, S.U], hm[1, S.U] = ch, sh
         hm[0, S.V], hm[1, S.V] = -sh, ch
         hm[0, S.R], hm[1, S.R] = -ly * ch - lx * sh, -ly * sh + lx * ch
+        hm[:, S.WAVE_YAW_RATE] = hm[:, S.R]
         hm[0, S.CURRENT_N] = hm[1, S.CURRENT_E] = 1.0
-        variance = params.velocity_sigma_mps**2 + self.inflation.velocity_m2_s2
-        return MeasurementModel(z, h, hm, np.eye(2) * variance)
+        return MeasurementModel(z, h, hm, np.eye(2) * params.velocity_sigma_mps**2,
+                                motion=np.eye(2) * self.inflation.velocity_m2_s2)
 
     def _heading(self, m, x):
         params = self.suite.gyrocompass or gyrocompass.GyrocompassParams()
@@ -115,26 +128,36 @@ class MeasurementModels:
         e_ss = gyrocompass.steady_speed_error_rad(v_north, lat)
         g = self.ballistic * gyrocompass.speed_error_gradient(v_north, lat)
         lag = params.follow_up_tau_s  # follow-up lag: psi_out ≈ psi - tau r for slowly varying r
-        h = np.array([psi - lag * x[S.R] + x[S.GYRO_BIAS] + self.ballistic * e_ss + x[S.GYRO_LOOP]])
+        h = np.array([psi + x[S.WAVE_YAW] - lag * (x[S.R] + x[S.WAVE_YAW_RATE]) + x[S.GYRO_BIAS]
+                      + self.ballistic * e_ss + x[S.GYRO_LOOP]])
         hm = np.zeros((1, N_STATES))
-        hm[0, S.R] = -lag
+        hm[0, S.R] = hm[0, S.WAVE_YAW_RATE] = -lag
+        hm[0, S.WAVE_YAW] = 1.0
         # The speed-error term is a correction computed from the estimated northward speed; its
         # derivatives with respect to u, v and current are left out of H (considered, not estimated):
         # a compass carries no usable information about speed, and its coloured wave-yaw noise would
         # otherwise leak into u and v during dead reckoning (measured: 60 s GPS+log loss, 11 m -> 3 m).
         hm[0, S.HEADING] = 1.0 + g * (-u * sh - v * ch)
         hm[0, S.GYRO_BIAS] = hm[0, S.GYRO_LOOP] = 1.0
-        variance = gyrocompass.heading_noise_variance(params) + self.inflation.heading_rad2
+        variance = gyrocompass.heading_noise_variance(params)
         if m.values.get("magnetic"):
             variance += math.radians(3.0) ** 2  # magnetic compass: deviation and lag not modelled
-        return MeasurementModel(np.array([m.values["heading_rad"]]), h, hm, np.array([[variance]]), (0,))
+        return MeasurementModel(np.array([m.values["heading_rad"]]), h, hm, np.array([[variance]]), (0,),
+                                motion=np.array([[self.inflation.heading_rad2]]))
 
     def _rate(self, m, x):
+        """ROT = lag_tau(r + r_w) + w; the lag matters for the wave part only: r + r_w - tau r_w'."""
         params = self.suite.gyrocompass or gyrocompass.GyrocompassParams()
+        lag = params.follow_up_tau_s
+        w0, zeta = self.wave_omega, self.wave_damping
         hm = np.zeros((1, N_STATES))
         hm[0, S.R] = 1.0
-        variance = gyrocompass.rate_noise_variance(params) + self.inflation.rate_rad2_s2
-        return MeasurementModel(np.array([m.values["rate_rad_s"]]), np.array([x[S.R]]), hm, np.array([[variance]]))
+        hm[0, S.WAVE_YAW] = lag * w0 * w0
+        hm[0, S.WAVE_YAW_RATE] = 1.0 + lag * 2.0 * zeta * w0
+        h = x[S.R] + hm[0, S.WAVE_YAW] * x[S.WAVE_YAW] + hm[0, S.WAVE_YAW_RATE] * x[S.WAVE_YAW_RATE]
+        variance = gyrocompass.rate_noise_variance(params)
+        return MeasurementModel(np.array([m.values["rate_rad_s"]]), np.array([h]), hm, np.array([[variance]]),
+                                motion=np.array([[self.inflation.rate_rad2_s2]]))
 
     def _water_speed(self, m, x, att):
         if "long_mps" not in m.values:
@@ -158,5 +181,5 @@ class MeasurementModels:
                 hm[i, state] = scale * value
             hm[i, S.LOG_SCALE] = speed
             hm[i, offset] = 1.0
-        variance = params.white_sigma_mps**2 + self.inflation.water_speed_m2_s2
-        return MeasurementModel(z, h, hm, np.eye(len(rows)) * variance)
+        return MeasurementModel(z, h, hm, np.eye(len(rows)) * params.white_sigma_mps**2,
+                                motion=np.eye(len(rows)) * self.inflation.water_speed_m2_s2)
