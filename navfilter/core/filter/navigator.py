@@ -83,6 +83,7 @@ class FilterOptions:
     noise_adaptation_gain: float = 0.02
     noise_scale_range: tuple[float, float] = (1.0, 25.0)  # unmodelled-motion variance / its nominal
     wave_scale_range: tuple[float, float] = (0.01, 100.0)  # wave-yaw variance / its nominal (0.3 deg)^2
+    wave_adaptation_gain: float = 0.002  # per ROT (5 Hz): a ~100 s memory, longer than the wave groups
     initial_state: dict | None = None  # overrides of the first state (tests: start from a poor guess)
     extra_variance: dict = field(default_factory=dict)  # "<source>:<kind>" -> variance added to R (e.g. a
     # quantised heading: step^2 / 12), for devices whose error the sensor TOML does not describe
@@ -354,7 +355,10 @@ class Navigator:
         if m.kind is Kind.POSITION and m.values.get("quality", 1) == 0:
             self.health.rejected(health, Reason.LOW_QUALITY)
             return
-        model = self.measurements.build(m, self.x, self._attitude())
+        rates = None
+        if m.kind in (Kind.RATE_OF_TURN, Kind.WATER_SPEED):  # output lags of the ROT and the log
+            rates, _ = self.process.derivative(self.x, self.inputs, self._model_based)
+        model = self.measurements.build(m, self.x, self._attitude(), rates)
         if model is None:
             self.health.rejected(health, Reason.INCOMPLETE)
             return
@@ -373,9 +377,11 @@ class Navigator:
         x, p, innovation = ekf.update(self.x, self.p, model.z, model.h, model.H, r, model.angle_rows, gate, frozen)
         if m.kind is Kind.RATE_OF_TURN:
             self.inputs.wave_variance_scale = self._adapted(self.inputs.wave_variance_scale, innovation, gate,
-                                                            self.options.wave_scale_range)
+                                                            self.options.wave_scale_range,
+                                                            self.options.wave_adaptation_gain)
         elif model.motion is not None:
-            self._noise_scale[stream] = self._adapted(scale, innovation, gate, self.options.noise_scale_range)
+            self._noise_scale[stream] = self._adapted(scale, innovation, gate, self.options.noise_scale_range,
+                                                      self.options.noise_adaptation_gain)
         if not innovation.accepted:
             reason = {"gate": Reason.GATE, "singular": Reason.SINGULAR}.get(innovation.reason, Reason.NON_FINITE)
             self.health.rejected(health, reason)
@@ -413,14 +419,14 @@ class Navigator:
         health.consecutive_rejections = 0
         outputs.append(Output("event", m.t_meas_s, {"event": "covariance_reset", "stream": f"{m.source}:{m.kind.value}"}))
 
-    def _adapted(self, scale: float, innovation, gate: float | None, bounds: tuple[float, float]) -> float:
+    def _adapted(self, scale: float, innovation, gate: float | None, bounds: tuple[float, float],
+                 gain: float) -> float:
         """Innovation-based noise adaptation (Mehra 1972, covariance matching): the mean NIS per dof is driven
         to 1 by scaling the one uncertain part of the innovation covariance — the unmodelled-motion variance of
         a stream (wave surge, sway, heave: sea-state dependent, nominal in NoiseInflation; the device's own
         noise is known and never scaled), or for the ROT the wave-yaw process noise (the wave yaw is a state).
         Gated innovations count at the gate value, so a too-small variance cannot lock itself out; a real
         outlier moves the scale by at most one gain step."""
-        gain = self.options.noise_adaptation_gain
         if gain <= 0.0 or not math.isfinite(innovation.nis):
             return scale
         nis = min(innovation.nis, gate) if gate is not None else innovation.nis
@@ -502,6 +508,7 @@ class Navigator:
             "u_mps": float(x[S.U]), "v_mps": float(x[S.V]), "r_radps": float(x[S.R]),
             "heading_total_rad": float(wrap_pi(x[S.HEADING] + x[S.WAVE_YAW])),
             "r_total_radps": float(x[S.R] + x[S.WAVE_YAW_RATE]), "wave_yaw_rad": float(x[S.WAVE_YAW]),
+            "wave_yaw_sigma_rad": self.options.noise.wave_yaw_sigma_rad * math.sqrt(self.inputs.wave_variance_scale),
             "current_n_mps": float(x[S.CURRENT_N]), "current_e_mps": float(x[S.CURRENT_E]),
             "roll_rad": e.roll_rad, "pitch_rad": e.pitch_rad, "heave_m": e.heave_m,
             "sigma_north_m": float(sd[S.NORTH]), "sigma_east_m": float(sd[S.EAST]),

@@ -67,7 +67,10 @@ class MeasurementModels:
         gyro = suite.gyrocompass
         self.ballistic = 0.0 if (gyro is None or gyro.speed_corrected) else gyro.ballistic_fraction
 
-    def build(self, m: Measurement, x: np.ndarray, attitude: Attitude) -> MeasurementModel | None:
+    def build(self, m: Measurement, x: np.ndarray, attitude: Attitude,
+              rates: np.ndarray | None = None) -> MeasurementModel | None:
+        """``rates``: dx/dt of the process model at x, for the devices' output lags (tau y' of a lagged y)."""
+        rates = np.zeros(N_STATES) if rates is None else rates
         if m.kind is Kind.POSITION:
             return self._position(m, x, attitude)
         if m.kind is Kind.GROUND_VELOCITY:
@@ -75,9 +78,9 @@ class MeasurementModels:
         if m.kind is Kind.HEADING:
             return self._heading(m, x)
         if m.kind is Kind.RATE_OF_TURN:
-            return self._rate(m, x)
+            return self._rate(m, x, rates)
         if m.kind is Kind.WATER_SPEED:
-            return self._water_speed(m, x, attitude)
+            return self._water_speed(m, x, attitude, rates)
         return None
 
     def _position(self, m, x, att):
@@ -145,8 +148,9 @@ class MeasurementModels:
         return MeasurementModel(np.array([m.values["heading_rad"]]), h, hm, np.array([[variance]]), (0,),
                                 motion=np.array([[self.inflation.heading_rad2]]))
 
-    def _rate(self, m, x):
-        """ROT = lag_tau(r + r_w) + w; the lag matters for the wave part only: r + r_w - tau r_w'."""
+    def _rate(self, m, x, rates):
+        """ROT = lag_tau(r + r_w) + w ≈ r + r_w - tau (r' + r_w'); r' from the process model (a correction,
+        not differentiated: considered), r_w' = -w0^2 psi_w - 2 zeta w0 r_w."""
         params = self.suite.gyrocompass or gyrocompass.GyrocompassParams()
         lag = params.follow_up_tau_s
         w0, zeta = self.wave_omega, self.wave_damping
@@ -154,12 +158,14 @@ class MeasurementModels:
         hm[0, S.R] = 1.0
         hm[0, S.WAVE_YAW] = lag * w0 * w0
         hm[0, S.WAVE_YAW_RATE] = 1.0 + lag * 2.0 * zeta * w0
-        h = x[S.R] + hm[0, S.WAVE_YAW] * x[S.WAVE_YAW] + hm[0, S.WAVE_YAW_RATE] * x[S.WAVE_YAW_RATE]
+        h = x[S.R] - lag * rates[S.R] + hm[0, S.WAVE_YAW] * x[S.WAVE_YAW] + hm[0, S.WAVE_YAW_RATE] * x[S.WAVE_YAW_RATE]
         variance = gyrocompass.rate_noise_variance(params)
         return MeasurementModel(np.array([m.values["rate_rad_s"]]), np.array([h]), hm, np.array([[variance]]),
                                 motion=np.array([[self.inflation.rate_rad2_s2]]))
 
-    def _water_speed(self, m, x, att):
+    def _water_speed(self, m, x, att, rates):
+        """z = lag_tau((1 + k) [u_s, v_s] + b) ≈ (1 + k) ([u_s, v_s] - tau [u_s', v_s']) + b; the lag correction
+        uses the process model's accelerations (considered, not differentiated)."""
         if "long_mps" not in m.values:
             return None
         params = self.suite.speed_log
@@ -168,11 +174,21 @@ class MeasurementModels:
             params = SpeedLogParams()
         lx, ly, lz = params.lever_arm_m
         scale = 1.0 + x[S.LOG_SCALE]
-        us = x[S.U] - ly * x[S.R]
-        vs = x[S.V] + lx * x[S.R] - lz * att.roll_rate_rad_s
-        rows = [("long_mps", us, S.LOG_OFFSET_U, {S.U: 1.0, S.R: -ly})]
+        tau = params.smoothing_tau_s
+        us = x[S.U] - ly * x[S.R] - tau * (rates[S.U] - ly * rates[S.R])
+        vs = x[S.V] + lx * x[S.R] - lz * att.roll_rate_rad_s - tau * (rates[S.V] + lx * rates[S.R])
+        # the wave yaw rate at the lever arm, through the lag: for a narrowband r_w at w0 the lagged signal is
+        # (r_w + w0^2 tau psi_w) / (1 + w0^2 tau^2) (first-order lag 1 / (1 + j w0 tau) on the phasor)
+        w0 = self.wave_omega
+        wave = (np.array([1.0, w0 * w0 * tau]) / (1.0 + (w0 * tau) ** 2))
+        r_wave = wave[0] * x[S.WAVE_YAW_RATE] + wave[1] * x[S.WAVE_YAW]
+        us -= ly * r_wave
+        vs += lx * r_wave
+        rows = [("long_mps", us, S.LOG_OFFSET_U,
+                 {S.U: 1.0, S.R: -ly, S.WAVE_YAW_RATE: -ly * wave[0], S.WAVE_YAW: -ly * wave[1]})]
         if "trans_mps" in m.values:
-            rows.append(("trans_mps", vs, S.LOG_OFFSET_V, {S.V: 1.0, S.R: lx}))
+            rows.append(("trans_mps", vs, S.LOG_OFFSET_V,
+                         {S.V: 1.0, S.R: lx, S.WAVE_YAW_RATE: lx * wave[0], S.WAVE_YAW: lx * wave[1]}))
         z = np.array([m.values[name] for name, *_ in rows])
         h = np.array([scale * speed + x[offset] for _, speed, offset, _ in rows])
         hm = np.zeros((len(rows), N_STATES))
