@@ -115,14 +115,16 @@ def _outages(tmp: Path, out) -> None:
                 est, err, _, truth = replay_errors(path, ship, model, withhold)
                 k = np.searchsorted(est["t"] - truth["t"][0], start + length) - 1
                 errs[model] = float(err["position"][k])
-            if trial == "survey":
-                ratios[label].append(errs["auto"] / errs["kinematic"])
+            ratios[label].append(errs["auto"] / errs["kinematic"])
             row.append(f"{label}: {errs['auto']:.1f} / {errs['kinematic']:.1f}")
         out(f"{ship:10s} {trial:15s} from {start:5.0f} s: " + "; ".join(row))
-    for label, values in ratios.items():
+    # acceptance (issue 3): median over all the manoeuvring scenarios of the table (fixed seeds, every row)
+    for (label, devices, _), values in zip(kinds, ratios.values()):
         if values:
-            out(f"  median ratio model/kinematic (surveys), {label}: {statistics.median(values):.2f} "
-                f"over {len(values)} trials")
+            target = 1 / 3 if "speed_log" in devices else 1 / 2
+            median = statistics.median(values)
+            out(f"  median ratio model/kinematic, {label}: {median:.2f} over {len(values)} scenarios "
+                f"(target <= {target:.2f}: {'met' if median <= target else 'NOT MET'})")
 
 
 def _sensor_failures(tmp: Path, out) -> None:

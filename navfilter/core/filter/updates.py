@@ -56,7 +56,9 @@ class NoiseInflation:
     # (0.8 x 0.2 deg per m/s x ~0.15 m/s) and the time-correlated part of the 0.1 deg rounding
     rate_rad2_s2: float = math.radians(0.05) ** 2  # not adapted (the ROT's innovations set the wave yaw):
     # the follow-up lag of the low-frequency yaw acceleration (tau r', up to 0.1 deg/s in a zig-zag), vibration
-    water_speed_m2_s2: float = 0.0025
+    water_speed_m2_s2: float = 0.01  # measured on the simulator at sea state 3: the log's own residual is 0.043 m/s
+    # (R ≈ 0.0019, NIS 0.72 with 0.0025); kept at 0.01 because a log trusted that much amplifies the model-based
+    # filter's straight-line drift of u, current and log scale (turning-circle outage errors x2, README)
 
 
 class MeasurementModels:
