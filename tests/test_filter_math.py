@@ -126,3 +126,36 @@ def test_bound_covariance_keeps_psd():
     bounded = ekf.bound_covariance(p, np.array([0.0, 0.0]), np.array([1.0, 1.0]))
     assert np.all(np.diag(bounded) <= 1.0 + 1e-12)
     assert np.all(np.linalg.eigvalsh(bounded) >= -1e-12)
+
+
+def test_wave_yaw_shaping_filter_has_its_nominal_variance(ships):
+    """Stationary covariance of the wave-yaw block (Lyapunov A P + P A^T + Qc = 0, scipy) is diag(s^2, w0^2 s^2)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    noise = ProcessNoise()
+    model = ProcessModel(ships["zeefakkel"], load_sensor_suite("full"), noise, DATUM.lat_rad)
+    _, a = model.derivative(np.zeros(N_STATES), Inputs(), False, with_jacobian=True)
+    block = [S.WAVE_YAW, S.WAVE_YAW_RATE]
+    qc = model.spectral_densities(False, Inputs(wave_variance_scale=4.0))
+    p = solve_continuous_lyapunov(a[np.ix_(block, block)], -qc[np.ix_(block, block)])
+    sigma2 = 4.0 * noise.wave_yaw_sigma_rad**2
+    assert np.allclose(p, np.diag([sigma2, noise.wave_yaw_omega_rad_s**2 * sigma2]), rtol=1e-9, atol=1e-15)
+
+
+def test_log_sees_the_wave_yaw_rate_through_its_smoothing_lag():
+    """h of the transverse log on a wave-yaw sinusoid at w0 equals the simulated first-order lag of lx r_w."""
+    suite = load_sensor_suite("full")
+    models = MeasurementModels(suite, DATUM)
+    w0, tau, lx = models.wave_omega, suite.speed_log.smoothing_tau_s, suite.speed_log.lever_arm_m[0]
+    dt = 0.01
+    t = np.arange(0.0, 20 * tau, dt)
+    rate = 0.01 * np.sin(w0 * t)
+    lagged = np.zeros_like(rate)
+    for i in range(1, len(t)):  # exact step of tau y' + y = lx r_w for r_w linear over dt (reference)
+        g = math.exp(-dt / tau)
+        lagged[i] = g * lagged[i - 1] + (1 - g) * lx * rate[i] - (tau * (1 - g) - g * dt) * lx * (rate[i] - rate[i - 1]) / dt
+    m = Measurement(Kind.WATER_SPEED, "X", 0.0, 0.0, {"long_mps": 0.0, "trans_mps": 0.0})
+    for i in range(len(t) - 200, len(t), 37):  # steady state
+        x = np.zeros(N_STATES)
+        x[S.WAVE_YAW_RATE], x[S.WAVE_YAW] = rate[i], -0.01 * math.cos(w0 * t[i]) / w0
+        assert models.build(m, x, Attitude()).h[1] == pytest.approx(lagged[i], abs=3e-4)  # 0.5 % of the 0.06 m/s amplitude
