@@ -512,7 +512,7 @@ def test_player_to_recorder_round_trip_keeps_lines_and_order(router, tmp_path):
             t_start = time.monotonic()
             stats = play(s, PREFIX, log, rate=5.0, wait_matching_s=3.0)
             elapsed = time.monotonic() - t_start
-            time.sleep(0.3)
+            time.sleep(1.0)  # lines still on their way router -> recorder (0.3 s was short once, on a loaded host)
         stdout = end(recorder, signal.SIGINT)
     finally:
         end(recorder)
