@@ -223,15 +223,8 @@ def finite_json(obj):
 
 
 def state_message(vessel: str, out: Output) -> dict:
-    """``navfilter.State``: the estimate's values (SI, radians) with its time of validity ``t``, made strict
-    JSON as by finite_json (one pass over the flat values; nested ones go through finite_json)."""
-    message = {"t": out.t_s, "vessel": vessel}
-    for key, value in out.values.items():
-        if isinstance(value, float):
-            message[key] = value if math.isfinite(value) else None
-        else:
-            message[key] = finite_json(value) if isinstance(value, (dict, list, tuple)) else value
-    return message
+    """``navfilter.State``: the estimate's values (SI, radians) with its time of validity ``t``."""
+    return finite_json({"t": out.t_s, "vessel": vessel, **out.values})
 
 
 def nmea_lines(t_s: float, values: dict, fix_values: dict) -> list[str]:

@@ -256,11 +256,9 @@ def test_random_text_only_raises_nmea_error(text):
     _decode_or_reject(text)
 
 
-@FUZZ
-@given(st.sampled_from(_valid_lines()), st.lists(st.tuples(st.integers(0, 200), st.sampled_from("idr"),
-                                                           st.sampled_from(string.printable + "é\x00,*$\\-.")),
-                                                 min_size=1, max_size=4), st.booleans())
-def test_mutated_sentences_only_raise_nmea_error(line, mutations, refix_checksum):
+def _mutated(line: str, mutations, refix_checksum: bool) -> str:
+    """The line with (position, insert/delete/replace, char) edits; with a fresh checksum when asked, so the
+    line passes the checksum gate and reaches field decoding."""
     chars = list(line)
     for position, operation, char in mutations:
         index = position % (len(chars) + 1)
@@ -272,8 +270,16 @@ def test_mutated_sentences_only_raise_nmea_error(line, mutations, refix_checksum
             chars[min(index, len(chars) - 1)] = char
     mutated = "".join(chars)
     if refix_checksum and mutated.startswith("$") and "*" in mutated:
-        mutated = framed(mutated[1:mutated.rindex("*")])  # past the checksum gate, into field decoding
-    _decode_or_reject(mutated)
+        mutated = framed(mutated[1:mutated.rindex("*")])
+    return mutated
+
+
+@FUZZ
+@given(st.sampled_from(_valid_lines()), st.lists(st.tuples(st.integers(0, 200), st.sampled_from("idr"),
+                                                           st.sampled_from(string.printable + "é\x00,*$\\-.")),
+                                                 min_size=1, max_size=4), st.booleans())
+def test_mutated_sentences_only_raise_nmea_error(line, mutations, refix_checksum):
+    _decode_or_reject(_mutated(line, mutations, refix_checksum))
 
 
 field_text = st.text(alphabet="0123456789.-+ENSWTAVMRKDGPabcfn_", max_size=12)
@@ -323,18 +329,7 @@ def test_direct_pynmea2_dispatch_edge_cases(body):
                                                            st.sampled_from(string.printable + ",*$\\-.PQ")),
                                                  min_size=1, max_size=4), st.booleans())
 def test_direct_pynmea2_dispatch_accepts_and_rejects_as_pynmea2_parse(line, mutations, refix_checksum):
-    chars = list(line)
-    for position, operation, char in mutations:
-        index = position % (len(chars) + 1)
-        if operation == "i":
-            chars.insert(index, char)
-        elif chars and operation == "d":
-            del chars[min(index, len(chars) - 1)]
-        elif chars:
-            chars[min(index, len(chars) - 1)] = char
-    mutated = "".join(chars)
-    if refix_checksum and mutated.startswith("$") and "*" in mutated:
-        mutated = framed(mutated[1:mutated.rindex("*")])
+    mutated = _mutated(line, mutations, refix_checksum)
     assert _outcome(mutated) == _outcome_through_pynmea2_parse(mutated)
 
 

@@ -43,6 +43,9 @@ information about position, surge speed, current or the log and GPS errors, and 
 them would otherwise leak into those through the model's correlations during dead reckoning. They do correct
 what the yaw dynamics tie them to: sway, the sway and yaw forces and the rudder offset. Measured (Zeefakkel
 zig-zag, 600 s approach, GPS and log lost): 60 s 11.7 -> 1.0 m, 300 s 27 -> 20 m; survey heading RMS 0.47 deg."""
+_GYRO_FROZEN = {aligning: tuple(sorted(set(CALIBRATION_STATES if aligning else ()) | set(GYRO_CONSIDERED)))
+                for aligning in (False, True)}
+"""States held in a heading or ROT update, during the alignment or after it (computed once, not per update)."""
 FILTERED_KINDS = (Kind.POSITION, Kind.GROUND_VELOCITY, Kind.HEADING, Kind.RATE_OF_TURN, Kind.WATER_SPEED)
 DEVICE_OF_KIND = {
     Kind.POSITION: "gps", Kind.GROUND_VELOCITY: "gps", Kind.POSITION_SIGMA: "gps", Kind.HEADING: "gyrocompass",
@@ -371,9 +374,10 @@ class Navigator:
         extra = self.options.extra_variance.get(f"{m.source}:{m.kind.value}")
         if extra:
             r = r + np.eye(len(model.z)) * extra
-        frozen = CALIBRATION_STATES if aligning else ()
         if m.kind in (Kind.HEADING, Kind.RATE_OF_TURN):
-            frozen = tuple(sorted(set(frozen) | set(GYRO_CONSIDERED)))
+            frozen = _GYRO_FROZEN[aligning]
+        else:
+            frozen = CALIBRATION_STATES if aligning else ()
         x, p, innovation = ekf.update(self.x, self.p, model.z, model.h, model.H, r, model.angle_rows, gate, frozen)
         if m.kind is Kind.RATE_OF_TURN:
             self.inputs.wave_variance_scale = self._adapted(self.inputs.wave_variance_scale, innovation, gate,
