@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from navfilter.adapters import sysid_io
-from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN
+from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN, true_file_run
 from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship, read_toml, resolve_config
@@ -348,18 +348,6 @@ def test_well_excited_coefficients_are_within_15_percent_of_the_truth(identified
     assert all(abs(error) <= 0.15 for _, error in checked), checked
 
 
-def _true_model_run(result, truth):
-    """The true ship file run over the Williamson trial exactly as the identified one (its own square wind)."""
-    ident = result.identification
-    (label,) = ident.validation
-    s = ident.signals[label]
-    square = [ident.signals[t] for t in ident.steps[0].trials]
-    wind = validation.fit_steady_wind(truth, square, ident.current_ne_mps)
-    start = int(np.searchsorted(s.t_s, ident.validation[label]["identified"].t_s[0]))
-    return validation.predict(truth, s, start, ident.current_ne_mps, wind,
-                              average_samples=round(validation.APPROACH_AVERAGE_S))
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
 def test_williamson_validation(identified, ship_name):
@@ -371,7 +359,7 @@ def test_williamson_validation(identified, ship_name):
     result, truth = identified[ship_name][:2]
     length = truth.length_m
     (runs,) = result.identification.validation.values()
-    true_run, ident, template = _true_model_run(result, truth), runs["identified"], runs["template"]
+    true_run, ident, template = true_file_run(result, truth), runs["identified"], runs["template"]
     assert true_run.manoeuvre_track_error_m < 0.15 * length
     assert ident.manoeuvre_track_error_m < 0.35 * length
     for run in (true_run, ident):

@@ -94,7 +94,7 @@ def _make_sensors(suite: SensorSuite, ship: ShipParams, datum: Datum, rng: np.ra
     return {name: makers[name](params, streams[i]) for i, (name, params) in enumerate(suite.devices().items())}
 
 
-def _hull_wave_params(ship: ShipParams) -> wave_model.HullWaveParams:
+def hull_wave_params(ship: ShipParams) -> wave_model.HullWaveParams:
     r = ship.roll
     return wave_model.HullWaveParams(
         length_m=ship.hull.length_m, beam_m=ship.hull.beam_m, draught_m=ship.hull.draught_m,
@@ -144,7 +144,7 @@ def run(ship: ShipParams, suite: SensorSuite, trial: Trial, environment: Environ
     hs, tp = wave_model.sea_state_to_hs_tp(environment.sea_state)
     waves_from = environment.wind_from_rad if environment.waves_from_rad is None else environment.waves_from_rad
     components = wave_model.realize_waves(hs, tp, waves_from, env_rng) if hs > 0 else None
-    hull_waves = _hull_wave_params(ship)
+    hull_waves = hull_wave_params(ship)
     sensors = _make_sensors(suite, ship, settings.datum, sensor_rng)
     log_depth = suite.speed_log.lever_arm_m[2] if suite.speed_log else ship.hull.draught_m / 2
 

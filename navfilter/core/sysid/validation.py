@@ -147,11 +147,13 @@ def final_course_index(heading_rad: np.ndarray, tolerance_rad: float = math.radi
 
 
 def predict(params: ShipParams, s, start_index: int, current_ne, wind=CALM, dt_s: float = 0.5,
-            average_samples: int = 0) -> Prediction:
+            average_samples: int = 0, extra_load=None) -> Prediction:
     """Run the model (RK4, inoue.derivative) from the measured state at ``start_index`` on the measured
     inputs (rudder with its offset removed, shaft speed, pitch, torque), the current and the wind load
     of a true ``wind`` (speed, from) on the ship file's windage (:func:`wind_load`).
 
+    ``wind`` may also be a function of time (s) giving (speed, from), held over each step at its mid-step
+    value; ``extra_load(heading_rad)`` adds a known [X, Y, N] (e.g. a sea state's mean wave drift).
     u, v, r start as the mean of the ``average_samples`` samples before the start (a steady approach
     averages out the measurement noise); position and heading as measured at the start."""
     t = s.t_s[start_index:]
@@ -167,17 +169,21 @@ def predict(params: ShipParams, s, start_index: int, current_ne, wind=CALM, dt_s
     states = np.empty((len(grid), inoue.N_STATE))
     current = (float(current_ne[0]), float(current_ne[1]))
 
-    def f(y, u_k):
-        load = wind_load(params, y[ShipState.HEADING], y[ShipState.U], y[ShipState.V], current, wind)
+    wind_at = wind if callable(wind) else (lambda t_s: wind)
+
+    def f(y, u_k, wind_k):
+        load = wind_load(params, y[ShipState.HEADING], y[ShipState.U], y[ShipState.V], current, wind_k)
+        if extra_load is not None:
+            load = load + np.asarray(extra_load(y[ShipState.HEADING]), float)
         return inoue.derivative(params, y, u_k, current, load)
 
     for k in range(len(grid)):
         states[k] = x
-        u_k = inputs[k]
-        k1 = f(x, u_k)
-        k2 = f(x + 0.5 * dt_s * k1, u_k)
-        k3 = f(x + 0.5 * dt_s * k2, u_k)
-        k4 = f(x + dt_s * k3, u_k)
+        u_k, wind_k = inputs[k], wind_at(midpoints[k])
+        k1 = f(x, u_k, wind_k)
+        k2 = f(x + 0.5 * dt_s * k1, u_k, wind_k)
+        k3 = f(x + 0.5 * dt_s * k2, u_k, wind_k)
+        k4 = f(x + dt_s * k3, u_k, wind_k)
         x = x + dt_s / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     at = lambda col: np.interp(t, grid, states[:, col])  # noqa: E731
     measured_heading = s.heading_rad[start_index:]
