@@ -95,6 +95,7 @@ def _outages(tmp: Path, out) -> None:
     kinds = [("GPS 10 s", ("gps",), 10.0), ("GPS 60 s", ("gps",), 60.0), ("GPS 300 s", ("gps",), 300.0),
              ("GPS+log 60 s", ("gps", "speed_log"), 60.0), ("GPS+log 300 s", ("gps", "speed_log"), 300.0)]
     ratios = {label: [] for label, _, _ in kinds}
+    growth = {label: [] for label, _, _ in kinds}  # |e(end) - e(start)|: what dead reckoning added
     for ship, trial, rudder, duration, approach in scenarios:
         path = simulate(tmp, f"{ship}-{trial}-out", ship_name=ship, trial=trial, rudder_rad=rudder or 0.35,
                         sea_state=3, seed=7, wind=(8.0, math.radians(200)), current=(0.4, math.radians(45)),
@@ -111,22 +112,27 @@ def _outages(tmp: Path, out) -> None:
             if start + length > span - 1:
                 row.append(f"{label}: (trial too short)")
                 continue
-            errs = {}
+            errs, grown = {}, {}
             for model in ("auto", "kinematic"):
                 withhold = [Withhold(d, start, start + length) for d in devices]
                 est, err, _, truth = replay_errors(path, ship, model, withhold)
-                k = np.searchsorted(est["t"] - truth["t"][0], start + length) - 1
+                k0, k = np.searchsorted(est["t"] - truth["t"][0], (start, start + length)) - 1
                 errs[model] = float(err["position"][k])
+                grown[model] = math.hypot(err["north"][k] - err["north"][k0], err["east"][k] - err["east"][k0])
             ratios[label].append(errs["auto"] / errs["kinematic"])
+            growth[label].append(grown["auto"] / grown["kinematic"])
             row.append(f"{label}: {errs['auto']:.1f} / {errs['kinematic']:.1f}")
         out(f"{ship:10s} {trial:15s} from {start:5.0f} s: " + "; ".join(row))
-    # acceptance (issue 3): median over all the manoeuvring scenarios of the table (fixed seeds, every row)
-    for (label, devices, _), values in zip(kinds, ratios.values()):
-        if values:
+    # acceptance (issue 3): median over all the manoeuvring scenarios of the table (fixed seeds, every row).
+    # After a short outage the error is mostly the one it started with (the GPS's coloured error, which no
+    # filter can see), so the error grown during the outage is printed beside it
+    for label, devices, _ in kinds:
+        if ratios[label]:
             target = 1 / 3 if "speed_log" in devices else 1 / 2
-            median = statistics.median(values)
-            out(f"  median ratio model/kinematic, {label}: {median:.2f} over {len(values)} scenarios "
-                f"(target <= {target:.2f}: {'met' if median <= target else 'NOT MET'})")
+            median = statistics.median(ratios[label])
+            out(f"  median ratio model/kinematic, {label}: {median:.2f} over {len(ratios[label])} scenarios "
+                f"(target <= {target:.2f}: {'met' if median <= target else 'NOT MET'}); error grown during the "
+                f"outage: {statistics.median(growth[label]):.2f}")
 
 
 def _sensor_failures(tmp: Path, out) -> None:
