@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
@@ -39,7 +38,10 @@ from navfilter.core.ship.params import ShipParams
 from .ekf import predict_covariance, van_loan_discretise
 
 
-class S(IntEnum):
+class S:
+    """Indices into the state vector. Plain ints, not an IntEnum: on Python 3.11 every look-up of an enum
+    member goes through the enum metaclass (~0.1 us), and the model reads ~60 of them per derivative."""
+
     NORTH = 0
     EAST = 1
     HEADING = 2
@@ -64,7 +66,7 @@ class S(IntEnum):
     WAVE_YAW_RATE = 21
 
 
-N_STATES = len(S)
+N_STATES = sum(1 for name in vars(S) if name.isupper())
 STATE_GROUPS = {
     "position": (S.NORTH, S.EAST),
     "heading": (S.HEADING,),

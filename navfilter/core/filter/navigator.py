@@ -35,7 +35,7 @@ CALIBRATION_STATES = (S.CURRENT_N, S.CURRENT_E, S.GPS_BIAS_N, S.GPS_BIAS_E, S.GY
                       S.FORCE_V, S.FORCE_R)
 """Slow sensor and disturbance states: held during the alignment after start-up, so a poor initial
 guess of position, heading or speed is not absorbed by them (Wulder 7.3.2.3: initial errors)."""
-GYRO_CONSIDERED = tuple(i for i in S if i not in (S.HEADING, S.R, S.GYRO_BIAS, S.GYRO_LOOP, S.GYRO_LOOP_RATE,
+GYRO_CONSIDERED = tuple(i for i in range(N_STATES) if i not in (S.HEADING, S.R, S.GYRO_BIAS, S.GYRO_LOOP, S.GYRO_LOOP_RATE,
                                                   S.V, S.FORCE_V, S.FORCE_R, S.RUDDER_OFFSET, S.WAVE_YAW,
                                                   S.WAVE_YAW_RATE))
 """States a gyrocompass update does not correct (Schmidt consider states): heading and rate carry no usable
@@ -454,7 +454,7 @@ class Navigator:
         if "rate_of_turn" in self._init:
             x[S.R] = self._init["rate_of_turn"].values["rate_rad_s"]
         for name, value in (self.options.initial_state or {}).items():
-            x[S[name.upper()]] += value
+            x[getattr(S, name.upper())] += value
         sig = self.options.initial_sigma
         var = np.zeros(N_STATES)
         var[[S.NORTH, S.EAST]] = sig["position_m"] ** 2
