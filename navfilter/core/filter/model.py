@@ -140,6 +140,7 @@ class ProcessModel:
         self.loop = gyrocompass.loop_matrix(gyro) if gyro else np.zeros((2, 2))
         self.loop_drive = gyrocompass.loop_drive_gain(gyro) if gyro else 0.0
         self._qc = {flag: self._spectral_densities(flag) for flag in (True, False)}
+        self._a_fixed = {flag: self._fixed_jacobian(flag) for flag in (True, False)}
 
     def _spectral_densities(self, model_based: bool) -> np.ndarray:
         n = self.noise
@@ -158,6 +159,28 @@ class ProcessModel:
         q[S.FORCE_R] = 2.0 * n.force_yaw_sigma_rad_s2**2 / n.force_tau_s
         q[S.WAVE_YAW_RATE] = n.wave_yaw_rate_q()
         return np.diag(q)
+
+    def _fixed_jacobian(self, model_based: bool) -> np.ndarray:
+        """The entries of A that do not depend on the state (built once; ``derivative`` fills in the rest)."""
+        a = np.zeros((N_STATES, N_STATES))
+        if model_based:
+            a[S.U, S.FORCE_U] = a[S.V, S.FORCE_V] = a[S.R, S.FORCE_R] = 1.0
+        else:
+            a[S.HEADING, S.R] = 1.0
+        inv_tau_c = 1.0 / self.noise.current_tau_s
+        inv_tau_f = 1.0 / self.noise.force_tau_s
+        a[S.NORTH, S.CURRENT_N] = 1.0
+        a[S.EAST, S.CURRENT_E] = 1.0
+        a[S.FORCE_U, S.FORCE_U] = a[S.FORCE_V, S.FORCE_V] = a[S.FORCE_R, S.FORCE_R] = -inv_tau_f
+        a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -inv_tau_c
+        a[S.GPS_BIAS_N, S.GPS_BIAS_N] = a[S.GPS_BIAS_E, S.GPS_BIAS_E] = -self.gps_inv_tau
+        w0 = self.noise.wave_yaw_omega_rad_s
+        a[S.WAVE_YAW, S.WAVE_YAW_RATE] = 1.0
+        a[S.WAVE_YAW_RATE, S.WAVE_YAW] = -w0 * w0
+        a[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] = -2.0 * self.noise.wave_yaw_damping * w0
+        a[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1, S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = self.loop
+        a.flags.writeable = False
+        return a
 
     def spectral_densities(self, model_based: bool, inputs: Inputs) -> np.ndarray:
         """Qc with the wave-yaw part scaled by the adapted wave variance."""
@@ -215,28 +238,16 @@ class ProcessModel:
         dx = np.array(dx)
         if not with_jacobian:
             return dx, None
-        a = np.zeros((N_STATES, N_STATES))
+        a = self._a_fixed[model_based].copy()
         if model_based:
             jx, ju = inoue.jacobians(self.ship, ship_x, ship_u, current)
             a[:6, :6] = jx[:6, :6]
             a[:6, S.RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
-            a[S.U, S.FORCE_U] = a[S.V, S.FORCE_V] = a[S.R, S.FORCE_R] = 1.0
         else:
             a[S.NORTH, S.HEADING] = -u * sh - v * ch
             a[S.NORTH, S.U], a[S.NORTH, S.V] = ch, -sh
             a[S.EAST, S.HEADING] = u * ch - v * sh
             a[S.EAST, S.U], a[S.EAST, S.V] = sh, ch
-            a[S.HEADING, S.R] = 1.0
-        a[S.NORTH, S.CURRENT_N] = 1.0
-        a[S.EAST, S.CURRENT_E] = 1.0
-        a[S.FORCE_U, S.FORCE_U] = a[S.FORCE_V, S.FORCE_V] = a[S.FORCE_R, S.FORCE_R] = -inv_tau_f
-        a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -inv_tau_c
-        a[S.GPS_BIAS_N, S.GPS_BIAS_N] = a[S.GPS_BIAS_E, S.GPS_BIAS_E] = -self.gps_inv_tau
-        w0 = self.noise.wave_yaw_omega_rad_s
-        a[S.WAVE_YAW, S.WAVE_YAW_RATE] = 1.0
-        a[S.WAVE_YAW_RATE, S.WAVE_YAW] = -w0 * w0
-        a[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] = -2.0 * self.noise.wave_yaw_damping * w0
-        a[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1, S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = self.loop
         g = self.loop_drive * gyrocompass.speed_error_gradient(v_north, self.lat_rad)
         a[S.GYRO_LOOP_RATE, S.HEADING] = g * (-u * sh - v * ch)
         a[S.GYRO_LOOP_RATE, S.U] = g * ch
