@@ -497,31 +497,32 @@ class Navigator:
         return mode, t_s - self._last_fix_s
 
     def _state_output(self) -> Output:
-        x, p, t = self.x, self.p, self.t_s
+        """The estimate at the fused time (on Python floats: the same values as numpy's scalars, cheaper)."""
+        x, t = self.x.tolist(), self.t_s
+        sd = np.sqrt(self.p.diagonal()).tolist()
         self.health.check_timeouts(t)
         mode, since_fix = self.mode(t)
-        lat, lon, _ = self.datum.to_geodetic(float(x[S.NORTH]), float(x[S.EAST]), 0.0)
+        lat, lon, _ = self.datum.to_geodetic(x[S.NORTH], x[S.EAST], 0.0)
         ch, sh = math.cos(x[S.HEADING]), math.sin(x[S.HEADING])
         v_n = x[S.U] * ch - x[S.V] * sh + x[S.CURRENT_N]
         v_e = x[S.U] * sh + x[S.V] * ch + x[S.CURRENT_E]
         e = self.vru.estimate
-        sd = np.sqrt(np.diag(p))
         values = {
-            "lat_rad": lat, "lon_rad": lon, "north_m": float(x[S.NORTH]), "east_m": float(x[S.EAST]),
-            "heading_rad": float(x[S.HEADING]), "sog_mps": math.hypot(v_n, v_e), "cog_rad": math.atan2(v_e, v_n),
-            "u_mps": float(x[S.U]), "v_mps": float(x[S.V]), "r_radps": float(x[S.R]),
-            "heading_total_rad": float(wrap_pi(x[S.HEADING] + x[S.WAVE_YAW])),
-            "r_total_radps": float(x[S.R] + x[S.WAVE_YAW_RATE]), "wave_yaw_rad": float(x[S.WAVE_YAW]),
+            "lat_rad": lat, "lon_rad": lon, "north_m": x[S.NORTH], "east_m": x[S.EAST],
+            "heading_rad": x[S.HEADING], "sog_mps": math.hypot(v_n, v_e), "cog_rad": math.atan2(v_e, v_n),
+            "u_mps": x[S.U], "v_mps": x[S.V], "r_radps": x[S.R],
+            "heading_total_rad": wrap_pi(x[S.HEADING] + x[S.WAVE_YAW]),
+            "r_total_radps": x[S.R] + x[S.WAVE_YAW_RATE], "wave_yaw_rad": x[S.WAVE_YAW],
             "wave_yaw_sigma_rad": self.options.noise.wave_yaw_sigma_rad * math.sqrt(self.inputs.wave_variance_scale),
-            "current_n_mps": float(x[S.CURRENT_N]), "current_e_mps": float(x[S.CURRENT_E]),
+            "current_n_mps": x[S.CURRENT_N], "current_e_mps": x[S.CURRENT_E],
             "roll_rad": e.roll_rad, "pitch_rad": e.pitch_rad, "heave_m": e.heave_m,
-            "sigma_north_m": float(sd[S.NORTH]), "sigma_east_m": float(sd[S.EAST]),
-            "sigma_heading_rad": float(sd[S.HEADING]), "sigma_u_mps": float(sd[S.U]), "sigma_v_mps": float(sd[S.V]),
-            "sigma_r_radps": float(sd[S.R]), "sigma_current_mps": float(math.hypot(sd[S.CURRENT_N], sd[S.CURRENT_E])),
+            "sigma_north_m": sd[S.NORTH], "sigma_east_m": sd[S.EAST],
+            "sigma_heading_rad": sd[S.HEADING], "sigma_u_mps": sd[S.U], "sigma_v_mps": sd[S.V],
+            "sigma_r_radps": sd[S.R], "sigma_current_mps": math.hypot(sd[S.CURRENT_N], sd[S.CURRENT_E]),
             "mode": mode, "time_since_fix_s": since_fix, "process_model": "model" if self._model_based else "kinematic",
-            "gps_bias_n_m": float(x[S.GPS_BIAS_N]), "gps_bias_e_m": float(x[S.GPS_BIAS_E]),
-            "gyro_error_rad": float(x[S.GYRO_BIAS] + x[S.GYRO_LOOP]), "log_scale": float(x[S.LOG_SCALE]),
-            "log_offset_u_mps": float(x[S.LOG_OFFSET_U]), "rudder_offset_rad": float(x[S.RUDDER_OFFSET]),
+            "gps_bias_n_m": x[S.GPS_BIAS_N], "gps_bias_e_m": x[S.GPS_BIAS_E],
+            "gyro_error_rad": x[S.GYRO_BIAS] + x[S.GYRO_LOOP], "log_scale": x[S.LOG_SCALE],
+            "log_offset_u_mps": x[S.LOG_OFFSET_U], "rudder_offset_rad": x[S.RUDDER_OFFSET],
         }
         return Output("state", t, values)
 
