@@ -123,7 +123,7 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
 def bound_covariance(p: np.ndarray, floor: np.ndarray, ceiling: np.ndarray) -> np.ndarray:
     """Clamp the variances into [floor, ceiling], scaling rows/columns so P stays positive semi-definite."""
     diagonal = p.diagonal()
-    if (diagonal >= floor).all() and (diagonal <= ceiling).all():
+    if ((diagonal >= floor) & (diagonal <= ceiling)).all():
         return p  # the usual case, decided without copies
     d = diagonal.copy()
     target = np.clip(d, floor, ceiling)

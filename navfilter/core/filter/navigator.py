@@ -47,6 +47,11 @@ _GYRO_FROZEN = {aligning: tuple(sorted(set(CALIBRATION_STATES if aligning else (
                 for aligning in (False, True)}
 """States held in a heading or ROT update, during the alignment or after it (computed once, not per update)."""
 FILTERED_KINDS = (Kind.POSITION, Kind.GROUND_VELOCITY, Kind.HEADING, Kind.RATE_OF_TURN, Kind.WATER_SPEED)
+# kind groups of the hot path as frozensets: one hash, where a tuple costs a slow enum look-up per member
+_FILTERED = frozenset(FILTERED_KINDS)
+_HELD_INPUTS = frozenset((Kind.RUDDER, Kind.SHAFT, Kind.TORQUE))
+_GYRO_KINDS = frozenset((Kind.HEADING, Kind.RATE_OF_TURN))
+_LAGGED_KINDS = frozenset((Kind.RATE_OF_TURN, Kind.WATER_SPEED))  # output lags of the ROT and the log
 DEVICE_OF_KIND = {
     Kind.POSITION: "gps", Kind.GROUND_VELOCITY: "gps", Kind.POSITION_SIGMA: "gps", Kind.HEADING: "gyrocompass",
     Kind.RATE_OF_TURN: "gyrocompass", Kind.WATER_SPEED: "speed_log", Kind.ATTITUDE: "vru", Kind.RUDDER: "rudder",
@@ -90,6 +95,17 @@ class FilterOptions:
     initial_state: dict | None = None  # overrides of the first state (tests: start from a poor guess)
     extra_variance: dict = field(default_factory=dict)  # "<source>:<kind>" -> variance added to R (e.g. a
     # quantised heading: step^2 / 12), for devices whose error the sensor TOML does not describe
+
+
+def _invalid_values(values) -> Reason | None:
+    """NON_FINITE if a value is not a finite number, else OUT_OF_RANGE if one is beyond its physical limit."""
+    out_of_range = False
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            return Reason.NON_FINITE
+        limit = _RANGES.get(name)
+        out_of_range = out_of_range or (limit is not None and abs(value) > limit)
+    return Reason.OUT_OF_RANGE if out_of_range else None
 
 
 def _copy_source(h):
@@ -157,15 +173,13 @@ class Navigator:
     # ----------------------------------------------------------------------------- input side
     def push(self, m: Measurement) -> None:
         """Queue a measurement (validated here; rejections are counted, never raised)."""
-        health = self.health.received(m.source, m.kind.value, m.t_meas_s)
-        if not math.isfinite(m.t_meas_s) or not all(isinstance(v, (int, float)) and math.isfinite(v)
-                                                     for v in m.values.values()):
-            self.health.rejected(health, Reason.NON_FINITE)
+        kind = m.kind.value
+        health = self.health.received(m.source, kind, m.t_meas_s)
+        invalid = Reason.NON_FINITE if not math.isfinite(m.t_meas_s) else _invalid_values(m.values)
+        if invalid is not None:
+            self.health.rejected(health, invalid)
             return
-        if any(abs(v) > _RANGES[k] for k, v in m.values.items() if k in _RANGES):
-            self.health.rejected(health, Reason.OUT_OF_RANGE)
-            return
-        key = (m.source, m.kind.value, bool(m.values.get("from_rmc")))
+        key = (m.source, kind, bool(m.values.get("from_rmc")))
         if self._last_key.get(key) == m.t_meas_s:
             self.health.rejected(health, Reason.DUPLICATE)
             return
@@ -305,7 +319,7 @@ class Navigator:
     # ----------------------------------------------------------------------------- measurements
     def _process(self, m: Measurement, outputs: list[Output]) -> None:
         health = self.health.source(m.source, m.kind.value)
-        if m.kind in (Kind.RUDDER, Kind.SHAFT, Kind.TORQUE):
+        if m.kind in _HELD_INPUTS:
             # held inputs take effect at the next step boundary (<= one output period later): causal and cheap
             if self.t_s is None:
                 self._hold_input(m)
@@ -313,7 +327,7 @@ class Navigator:
                 self._pending_inputs.append(m)
             self.health.accepted(health, m.t_meas_s)
             return
-        if m.kind in FILTERED_KINDS and self.t_s is not None:
+        if m.kind in _FILTERED and self.t_s is not None:
             self._predict_to(m.t_meas_s, outputs)
             self._flush_covariance()
         if False:
@@ -323,7 +337,7 @@ class Navigator:
                             m.values.get("heave_m"))
             self.inputs.roll_lf_rad = self.vru.estimate.roll_lf_rad
             self.health.accepted(health, m.t_meas_s)
-        elif m.kind in FILTERED_KINDS:
+        elif m.kind in _FILTERED:
             if self.t_s is None:
                 self._try_initialise(m, health, outputs)
             else:
@@ -359,7 +373,7 @@ class Navigator:
             self.health.rejected(health, Reason.LOW_QUALITY)
             return
         rates = None
-        if m.kind in (Kind.RATE_OF_TURN, Kind.WATER_SPEED):  # output lags of the ROT and the log
+        if m.kind in _LAGGED_KINDS:
             rates, _ = self.process.derivative(self.x, self.inputs, self._model_based)
         model = self.measurements.build(m, self.x, self._attitude(), rates)
         if model is None:
@@ -374,7 +388,7 @@ class Navigator:
         extra = self.options.extra_variance.get(f"{m.source}:{m.kind.value}")
         if extra:
             r = r + np.eye(len(model.z)) * extra
-        if m.kind in (Kind.HEADING, Kind.RATE_OF_TURN):
+        if m.kind in _GYRO_KINDS:
             frozen = _GYRO_FROZEN[aligning]
         else:
             frozen = CALIBRATION_STATES if aligning else ()
