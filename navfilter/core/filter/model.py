@@ -140,6 +140,9 @@ class ProcessModel:
         self.loop = gyrocompass.loop_matrix(gyro) if gyro else np.zeros((2, 2))
         self.loop_drive = gyrocompass.loop_drive_gain(gyro) if gyro else 0.0
         self._qc = {flag: self._spectral_densities(flag) for flag in (True, False)}
+        self._inv_tau_c, self._inv_tau_f = 1.0 / noise.current_tau_s, 1.0 / noise.force_tau_s
+        w0 = noise.wave_yaw_omega_rad_s
+        self._wave_yaw_gains = (-w0 * w0, 2.0 * noise.wave_yaw_damping * w0)  # r_w' = g0 psi_w - g1 r_w
         self._a_fixed = {flag: self._fixed_jacobian(flag) for flag in (True, False)}
 
     def _spectral_densities(self, model_based: bool) -> np.ndarray:
@@ -193,8 +196,8 @@ class ProcessModel:
 
     def wave_yaw_acceleration(self, x: np.ndarray) -> float:
         """r_w' = -w0^2 psi_w - 2 zeta w0 r_w (the mean of the shaping filter)."""
-        w0 = self.noise.wave_yaw_omega_rad_s
-        return -w0 * w0 * x[S.WAVE_YAW] - 2.0 * self.noise.wave_yaw_damping * w0 * x[S.WAVE_YAW_RATE]
+        stiffness, damping = self._wave_yaw_gains
+        return stiffness * x[S.WAVE_YAW] - damping * x[S.WAVE_YAW_RATE]
 
     def ship_inputs(self, x, inputs: Inputs) -> tuple[float, float, float, float]:
         return (inputs.rudder_rad - x[S.RUDDER_OFFSET], inputs.rps or 0.0, inputs.pitch_ratio or 0.0,
@@ -221,8 +224,7 @@ class ProcessModel:
             d_north = u * ch - v * sh + current_n
             d_east = u * sh + v * ch + current_e
             d_heading, du, dv, dr = r, 0.0, 0.0, 0.0
-        inv_tau_c = 1.0 / self.noise.current_tau_s
-        inv_tau_f = 1.0 / self.noise.force_tau_s
+        inv_tau_c, inv_tau_f = self._inv_tau_c, self._inv_tau_f
         # gyrocompass loop driven by the steady speed error of the northward ground speed
         v_north = u * ch - v * sh + current_n
         e_ss = gyrocompass.steady_speed_error_rad(v_north, self.lat_rad)
