@@ -380,7 +380,7 @@ class Navigator:
             self.health.rejected(health, Reason.INCOMPLETE)
             return
         gate = self._gates.get(len(model.z))
-        before = self.x[[S.NORTH, S.EAST]].copy()
+        north_before, east_before = self.x[S.NORTH], self.x[S.EAST]
         stream = (m.source, m.kind)
         scale = self._noise_scale.get(stream, 1.0)
         aligning = m.t_meas_s - self._t_initialised < self.options.alignment_s
@@ -412,7 +412,7 @@ class Navigator:
         self.x, self.p = x, ekf.bound_covariance(p, self._floor, self._ceiling)
         self.health.accepted(health, m.t_meas_s, innovation.nis, innovation.dof)
         if m.kind is Kind.POSITION:
-            jump = float(np.hypot(*(self.x[[S.NORTH, S.EAST]] - before)))
+            jump = float(np.hypot(self.x[S.NORTH] - north_before, self.x[S.EAST] - east_before))
             if jump > self.options.jump_report_m:
                 outputs.append(Output("event", m.t_meas_s, {"event": "position_reset", "delta_m": jump,
                                                             "after_s": m.t_meas_s - self._last_fix_s}))
