@@ -45,6 +45,8 @@ _TSS1 = re.compile(r":([0-9A-F]{2})([0-9A-F]{4}) ([ -][0-9]{4})([A-Z])([ -][0-9]
                    re.ASCII | re.IGNORECASE)
 _TORQUE_NAME = re.compile(r"SHAFT_TORQUE_([0-9]{1,2})", re.ASCII)
 _TAG_STAMP = re.compile(r"[0-9]{1,16}", re.ASCII)
+_SOURCE_AND_STAMP = re.compile(r"s:([^,*]+),c:([0-9]{1,16})", re.ASCII)
+"""The TAG block our devices and most others send, checked in one match (same result as the general loop)."""
 _HEX_PAIR = re.compile(r"[0-9A-Fa-f]{2}", re.ASCII)
 
 
@@ -116,6 +118,17 @@ def split_tag(line: str) -> TaggedLine:
     body, given = text[1:end].rsplit("*", 1)
     if given.upper() != checksum(body):
         raise NmeaError(Reason.BAD_TAG, f"TAG checksum {given!r} != {checksum(body)}")
+    common = _SOURCE_AND_STAMP.fullmatch(body)
+    source, stamp = (common[1], common[2]) if common is not None else _tag_parameters(body)
+    t_meas_s = None if stamp is None else _tag_time_s(int(stamp))
+    sentence = text[end + 1 :].strip()
+    if not sentence:
+        raise NmeaError(Reason.EMPTY, "TAG block without a sentence")
+    return TaggedLine(source, t_meas_s, sentence)
+
+
+def _tag_parameters(body: str) -> tuple[str | None, str | None]:
+    """(source, stamp) of a TAG body: every parameter checked for form and repetition, s: non-empty, c: digits."""
     parameters: dict[str, str] = {}
     for parameter in body.split(","):
         match = _TAG_PARAMETER.fullmatch(parameter)
@@ -125,11 +138,7 @@ def split_tag(line: str) -> TaggedLine:
     source, stamp = parameters.get("s"), parameters.get("c")
     if source == "" or (stamp is not None and _TAG_STAMP.fullmatch(stamp) is None):
         raise NmeaError(Reason.BAD_TAG, "TAG s: must be non-empty and c: an unsigned integer")
-    t_meas_s = None if stamp is None else _tag_time_s(int(stamp))
-    sentence = text[end + 1 :].strip()
-    if not sentence:
-        raise NmeaError(Reason.EMPTY, "TAG block without a sentence")
-    return TaggedLine(source, t_meas_s, sentence)
+    return source, stamp
 
 
 def _tag_time_s(stamp: int) -> float:
