@@ -8,6 +8,10 @@ innovation (angles wrapped), S = H P H^T + R, K = P H^T S^-1, NIS = y^T S^-1 y.
 filterpy (Labbe) is the oracle in tests: its ``ExtendedKalmanFilter.update`` computes the same
 x and P; it has no gating, angle wrapping, Joseph form or variable time steps, so the filter
 owns these steps (README: "filterpy").
+
+Products are written ``a.dot(b)``, not ``a @ b``: the same BLAS calls with the same results, without
+the matmul ufunc's dispatch, which on these 22 x 22 and 22 x m arrays costs about as much as the
+product itself (0.3-1 us per call).
 """
 
 from __future__ import annotations
@@ -69,16 +73,16 @@ def van_loan_discretise(a: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.nd
     """
     n = a.shape[0]
     ad = a * dt
-    f = _eye(n) + ad + 0.5 * ad @ ad
-    aq = a @ qc
-    aaq = a @ aq
-    q = qc * dt + 0.5 * (aq + aq.T) * dt**2 + (aaq + aaq.T + 2.0 * aq @ a.T) * dt**3 / 6.0
+    f = _eye(n) + ad + (0.5 * ad).dot(ad)
+    aq = a.dot(qc)
+    aaq = a.dot(aq)
+    q = qc * dt + 0.5 * (aq + aq.T) * dt**2 + (aaq + aaq.T + (2.0 * aq).dot(a.T)) * dt**3 / 6.0
     return f, q
 
 
 def predict_covariance(p: np.ndarray, f: np.ndarray, q: np.ndarray) -> np.ndarray:
     """P = F P F^T + Q, symmetrised."""
-    p = f @ p @ f.T + q
+    p = f.dot(p).dot(f.T) + q
     return 0.5 * (p + p.T)
 
 
@@ -95,8 +99,8 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
         y[i] = wrap_pi(float(y[i]))
     if not (all_finite(y) and all_finite(hm) and all_finite(r)):
         return x, p, Innovation(False, "non_finite", float("nan"), len(y), tuple(map(float, y)))
-    pht = p @ hm.T
-    s = hm @ pht + r
+    pht = p.dot(hm.T)
+    s = hm.dot(pht) + r
     # S must be positive definite (Cholesky succeeds); m <= 3: the explicit inverse is cheapest and exact
     # enough. m = 1 is the common case: S > 0 is the Cholesky test and 1/S is what LAPACK's inverse gives.
     if len(y) == 1:
@@ -108,15 +112,15 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
         s_inv = np.linalg.inv(s) if positive else None
     if not positive:
         return x, p, Innovation(False, "singular", float("nan"), len(y), tuple(map(float, y)))
-    nis = float(y @ s_inv @ y)
+    nis = float(y.dot(s_inv).dot(y))
     if gate is not None and nis > gate:
         return x, p, Innovation(False, "gate", nis, len(y), tuple(map(float, y)))
-    k = pht @ s_inv  # K = P H^T S^-1
+    k = pht.dot(s_inv)  # K = P H^T S^-1
     if len(frozen):
         k[_rows(tuple(frozen)), :] = 0.0
-    x = x + k @ y
-    i_kh = _eye(len(x)) - k @ hm
-    p = i_kh @ p @ i_kh.T + k @ r @ k.T
+    x = x + k.dot(y)
+    i_kh = _eye(len(x)) - k.dot(hm)
+    p = i_kh.dot(p).dot(i_kh.T) + k.dot(r).dot(k.T)
     return x, 0.5 * (p + p.T), Innovation(True, "", nis, len(y), tuple(map(float, y)))
 
 

@@ -228,7 +228,7 @@ class ProcessModel:
         # gyrocompass loop driven by the steady speed error of the northward ground speed
         v_north = u * ch - v * sh + current_n
         e_ss = gyrocompass.steady_speed_error_rad(v_north, self.lat_rad)
-        loop, loop_rate_dot = (self.loop @ x[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1]).tolist()
+        loop, loop_rate_dot = self.loop.dot(x[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1]).tolist()  # .dot, not @ (ekf)
         dx = [0.0] * N_STATES  # the calibration states are random constants
         dx[S.NORTH], dx[S.EAST], dx[S.HEADING], dx[S.U], dx[S.V], dx[S.R] = d_north, d_east, d_heading, du, dv, dr
         dx[S.CURRENT_N], dx[S.CURRENT_E] = -inv_tau_c * current_n, -inv_tau_c * current_e
