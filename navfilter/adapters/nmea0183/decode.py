@@ -245,11 +245,16 @@ class _Fields:
         return value * scale
 
     def integer(self, name: str, low: int, high: int) -> int | None:
+        """Integer field (at most 9 digits) within [low, high]; None when sent empty."""
         text = self.text(name)
-        if text != "" and _INTEGER.fullmatch(text) is None:
+        if text == "":
+            return None
+        if _INTEGER.fullmatch(text) is None:
             raise NmeaError(Reason.MALFORMED, f"{name}={text!r} is not an integer")
-        value = self.number(name, low, high)
-        return None if value is None else int(value)
+        value = int(text)
+        if not low <= value <= high:
+            raise NmeaError(Reason.OUT_OF_RANGE, f"{name}={text!r} outside [{low}, {high}]")
+        return value
 
     def bearing(self, name: str) -> float | None:
         """0-360 degrees (heading, course, wind angle) -> radians in (-pi, pi]."""

@@ -35,6 +35,10 @@ class Reason(str, Enum):
     INCOMPLETE = "incomplete"
 
 
+_FAULTS = frozenset((Reason.GATE, Reason.NON_FINITE, Reason.OUT_OF_RANGE, Reason.NUMERICAL, Reason.LOW_QUALITY))
+"""Rejections that count against a stream's status (the others say nothing about the sensor)."""
+
+
 @dataclass
 class SourceHealth:
     kind: str
@@ -77,9 +81,10 @@ class HealthMonitor:
     def source(self, name: str, kind: str) -> SourceHealth:
         """Health of one stream: a source's measurements of one kind (key ``<source>:<kind>``)."""
         key = f"{name}:{kind}"
-        if key not in self.sources:
-            self.sources[key] = SourceHealth(kind)
-        return self.sources[key]
+        h = self.sources.get(key)
+        if h is None:
+            h = self.sources[key] = SourceHealth(kind)
+        return h
 
     def received(self, name: str, kind: str, t_s: float) -> SourceHealth:
         h = self.source(name, kind)
@@ -106,7 +111,7 @@ class HealthMonitor:
         if h is None:
             return
         h.rejections[reason.value] += 1
-        if reason in (Reason.GATE, Reason.NON_FINITE, Reason.OUT_OF_RANGE, Reason.NUMERICAL, Reason.LOW_QUALITY):
+        if reason in _FAULTS:
             h.consecutive_rejections += 1
             h.accepted_run = 0
             if h.consecutive_rejections >= self.policy.failed_after:
