@@ -292,6 +292,7 @@ def _clean(line) -> str:
 
 
 _TALKER_INIT = pynmea2.TalkerSentence.__init__
+_ASH, _ASHRATT = pynmea2.types.proprietary.ash.ASH, pynmea2.types.proprietary.ash.ASHRATT
 
 
 def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
@@ -303,7 +304,9 @@ def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
     is known to reach its class dispatch with exactly these fields (its regex framing and its
     second checksum cannot fail), so that dispatch is done directly: the talker class for the
     type (its fields as they are when it keeps pynmea2's plain constructor, which only stores
-    them), or for PASHR the ``ASH`` constructor, which picks ``ASHRATT``. Anything else
+    them), or for PASHR the class the ``ASH`` constructor picks (``ASHRATT`` for an attitude, when no
+    ``ASHR<type>`` class claims the first field and ``ASHRATT.match`` accepts it: its constructor only
+    stores ``["R", *fields]``; any other choice is constructed and rejected). Anything else
     (no comma, a talker address starting with P, a type pynmea2 lacks) goes through
     ``pynmea2.parse`` itself.
     ``tests/test_nmea_decode.py`` checks both routes agree on mutated and random lines."""
@@ -315,7 +318,10 @@ def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
         return _typed_fields(lambda: talker_class(address[:2], kind, fields), kind)
     if fields and address == "PASHR":
         ash = pynmea2.ProprietarySentence.sentence_types.get("ASH", pynmea2.ProprietarySentence)
-        return _typed_fields(lambda: ash("ASH", ["R", *fields]), kind)
+        data = ["R", *fields]
+        if ash is _ASH and "ASHR" + fields[0] not in ash.sentence_types and _ASHRATT.match(data):
+            return _Fields(data, _ASHRATT.name_to_idx)
+        return _typed_fields(lambda: ash("ASH", data), kind)
     return _pynmea2_parse_fields(text, kind)
 
 

@@ -127,7 +127,7 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
 def bound_covariance(p: np.ndarray, floor: np.ndarray, ceiling: np.ndarray) -> np.ndarray:
     """Clamp the variances into [floor, ceiling], scaling rows/columns so P stays positive semi-definite."""
     diagonal = p.diagonal()
-    if ((diagonal >= floor) & (diagonal <= ceiling)).all():
+    if np.logical_and.reduce((diagonal >= floor) & (diagonal <= ceiling)):  # ndarray.all() wraps this in Python
         return p  # the usual case, decided without copies
     d = diagonal.copy()
     target = np.clip(d, floor, ceiling)
