@@ -53,7 +53,7 @@ def _eye(n: int) -> np.ndarray:
 
 @lru_cache(maxsize=64)
 def _rows(states: tuple) -> np.ndarray:
-    """Index array of a tuple of state indices (IntEnum members convert slowly, one by one); read only."""
+    """Index array of a tuple of state indices, built once per tuple; read only."""
     rows = np.array(states, dtype=np.intp)
     rows.flags.writeable = False
     return rows
