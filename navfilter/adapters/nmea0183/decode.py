@@ -45,6 +45,8 @@ _TSS1 = re.compile(r":([0-9A-F]{2})([0-9A-F]{4}) ([ -][0-9]{4})([A-Z])([ -][0-9]
                    re.ASCII | re.IGNORECASE)
 _TORQUE_NAME = re.compile(r"SHAFT_TORQUE_([0-9]{1,2})", re.ASCII)
 _TAG_STAMP = re.compile(r"[0-9]{1,16}", re.ASCII)
+_SOURCE_AND_STAMP = re.compile(r"s:([^,*]+),c:([0-9]{1,16})", re.ASCII)
+"""The TAG block our devices and most others send, checked in one match (same result as the general loop)."""
 _HEX_PAIR = re.compile(r"[0-9A-Fa-f]{2}", re.ASCII)
 
 
@@ -116,6 +118,17 @@ def split_tag(line: str) -> TaggedLine:
     body, given = text[1:end].rsplit("*", 1)
     if given.upper() != checksum(body):
         raise NmeaError(Reason.BAD_TAG, f"TAG checksum {given!r} != {checksum(body)}")
+    common = _SOURCE_AND_STAMP.fullmatch(body)
+    source, stamp = (common[1], common[2]) if common is not None else _tag_parameters(body)
+    t_meas_s = None if stamp is None else _tag_time_s(int(stamp))
+    sentence = text[end + 1 :].strip()
+    if not sentence:
+        raise NmeaError(Reason.EMPTY, "TAG block without a sentence")
+    return TaggedLine(source, t_meas_s, sentence)
+
+
+def _tag_parameters(body: str) -> tuple[str | None, str | None]:
+    """(source, stamp) of a TAG body: every parameter checked for form and repetition, s: non-empty, c: digits."""
     parameters: dict[str, str] = {}
     for parameter in body.split(","):
         match = _TAG_PARAMETER.fullmatch(parameter)
@@ -125,11 +138,7 @@ def split_tag(line: str) -> TaggedLine:
     source, stamp = parameters.get("s"), parameters.get("c")
     if source == "" or (stamp is not None and _TAG_STAMP.fullmatch(stamp) is None):
         raise NmeaError(Reason.BAD_TAG, "TAG s: must be non-empty and c: an unsigned integer")
-    t_meas_s = None if stamp is None else _tag_time_s(int(stamp))
-    sentence = text[end + 1 :].strip()
-    if not sentence:
-        raise NmeaError(Reason.EMPTY, "TAG block without a sentence")
-    return TaggedLine(source, t_meas_s, sentence)
+    return source, stamp
 
 
 def _tag_time_s(stamp: int) -> float:
@@ -236,11 +245,16 @@ class _Fields:
         return value * scale
 
     def integer(self, name: str, low: int, high: int) -> int | None:
+        """Integer field (at most 9 digits) within [low, high]; None when sent empty."""
         text = self.text(name)
-        if text != "" and _INTEGER.fullmatch(text) is None:
+        if text == "":
+            return None
+        if _INTEGER.fullmatch(text) is None:
             raise NmeaError(Reason.MALFORMED, f"{name}={text!r} is not an integer")
-        value = self.number(name, low, high)
-        return None if value is None else int(value)
+        value = int(text)
+        if not low <= value <= high:
+            raise NmeaError(Reason.OUT_OF_RANGE, f"{name}={text!r} outside [{low}, {high}]")
+        return value
 
     def bearing(self, name: str) -> float | None:
         """0-360 degrees (heading, course, wind angle) -> radians in (-pi, pi]."""
@@ -278,6 +292,7 @@ def _clean(line) -> str:
 
 
 _TALKER_INIT = pynmea2.TalkerSentence.__init__
+_ASH, _ASHRATT = pynmea2.types.proprietary.ash.ASH, pynmea2.types.proprietary.ash.ASHRATT
 
 
 def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
@@ -289,7 +304,9 @@ def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
     is known to reach its class dispatch with exactly these fields (its regex framing and its
     second checksum cannot fail), so that dispatch is done directly: the talker class for the
     type (its fields as they are when it keeps pynmea2's plain constructor, which only stores
-    them), or for PASHR the ``ASH`` constructor, which picks ``ASHRATT``. Anything else
+    them), or for PASHR the class the ``ASH`` constructor picks (``ASHRATT`` for an attitude, when no
+    ``ASHR<type>`` class claims the first field and ``ASHRATT.match`` accepts it: its constructor only
+    stores ``["R", *fields]``; any other choice is constructed and rejected). Anything else
     (no comma, a talker address starting with P, a type pynmea2 lacks) goes through
     ``pynmea2.parse`` itself.
     ``tests/test_nmea_decode.py`` checks both routes agree on mutated and random lines."""
@@ -301,7 +318,10 @@ def _pynmea2_fields(text: str, address: str, fields: list[str]) -> _Fields:
         return _typed_fields(lambda: talker_class(address[:2], kind, fields), kind)
     if fields and address == "PASHR":
         ash = pynmea2.ProprietarySentence.sentence_types.get("ASH", pynmea2.ProprietarySentence)
-        return _typed_fields(lambda: ash("ASH", ["R", *fields]), kind)
+        data = ["R", *fields]
+        if ash is _ASH and "ASHR" + fields[0] not in ash.sentence_types and _ASHRATT.match(data):
+            return _Fields(data, _ASHRATT.name_to_idx)
+        return _typed_fields(lambda: ash("ASH", data), kind)
     return _pynmea2_parse_fields(text, kind)
 
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
@@ -39,7 +38,10 @@ from navfilter.core.ship.params import ShipParams
 from .ekf import predict_covariance, van_loan_discretise
 
 
-class S(IntEnum):
+class S:
+    """Indices into the state vector. Plain ints, not an IntEnum: on Python 3.11 every look-up of an enum
+    member goes through the enum metaclass (~0.1 us), and the model reads ~60 of them per derivative."""
+
     NORTH = 0
     EAST = 1
     HEADING = 2
@@ -64,7 +66,7 @@ class S(IntEnum):
     WAVE_YAW_RATE = 21
 
 
-N_STATES = len(S)
+N_STATES = sum(1 for name in vars(S) if name.isupper())
 STATE_GROUPS = {
     "position": (S.NORTH, S.EAST),
     "heading": (S.HEADING,),
@@ -138,6 +140,10 @@ class ProcessModel:
         self.loop = gyrocompass.loop_matrix(gyro) if gyro else np.zeros((2, 2))
         self.loop_drive = gyrocompass.loop_drive_gain(gyro) if gyro else 0.0
         self._qc = {flag: self._spectral_densities(flag) for flag in (True, False)}
+        self._inv_tau_c, self._inv_tau_f = 1.0 / noise.current_tau_s, 1.0 / noise.force_tau_s
+        w0 = noise.wave_yaw_omega_rad_s
+        self._wave_yaw_gains = (-w0 * w0, 2.0 * noise.wave_yaw_damping * w0)  # r_w' = g0 psi_w - g1 r_w
+        self._a_fixed = {flag: self._fixed_jacobian(flag) for flag in (True, False)}
 
     def _spectral_densities(self, model_based: bool) -> np.ndarray:
         n = self.noise
@@ -157,6 +163,28 @@ class ProcessModel:
         q[S.WAVE_YAW_RATE] = n.wave_yaw_rate_q()
         return np.diag(q)
 
+    def _fixed_jacobian(self, model_based: bool) -> np.ndarray:
+        """The entries of A that do not depend on the state (built once; ``derivative`` fills in the rest)."""
+        a = np.zeros((N_STATES, N_STATES))
+        if model_based:
+            a[S.U, S.FORCE_U] = a[S.V, S.FORCE_V] = a[S.R, S.FORCE_R] = 1.0
+        else:
+            a[S.HEADING, S.R] = 1.0
+        inv_tau_c = 1.0 / self.noise.current_tau_s
+        inv_tau_f = 1.0 / self.noise.force_tau_s
+        a[S.NORTH, S.CURRENT_N] = 1.0
+        a[S.EAST, S.CURRENT_E] = 1.0
+        a[S.FORCE_U, S.FORCE_U] = a[S.FORCE_V, S.FORCE_V] = a[S.FORCE_R, S.FORCE_R] = -inv_tau_f
+        a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -inv_tau_c
+        a[S.GPS_BIAS_N, S.GPS_BIAS_N] = a[S.GPS_BIAS_E, S.GPS_BIAS_E] = -self.gps_inv_tau
+        w0 = self.noise.wave_yaw_omega_rad_s
+        a[S.WAVE_YAW, S.WAVE_YAW_RATE] = 1.0
+        a[S.WAVE_YAW_RATE, S.WAVE_YAW] = -w0 * w0
+        a[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] = -2.0 * self.noise.wave_yaw_damping * w0
+        a[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1, S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = self.loop
+        a.flags.writeable = False
+        return a
+
     def spectral_densities(self, model_based: bool, inputs: Inputs) -> np.ndarray:
         """Qc with the wave-yaw part scaled by the adapted wave variance."""
         qc = self._qc[model_based]
@@ -168,8 +196,8 @@ class ProcessModel:
 
     def wave_yaw_acceleration(self, x: np.ndarray) -> float:
         """r_w' = -w0^2 psi_w - 2 zeta w0 r_w (the mean of the shaping filter)."""
-        w0 = self.noise.wave_yaw_omega_rad_s
-        return -w0 * w0 * x[S.WAVE_YAW] - 2.0 * self.noise.wave_yaw_damping * w0 * x[S.WAVE_YAW_RATE]
+        stiffness, damping = self._wave_yaw_gains
+        return stiffness * x[S.WAVE_YAW] - damping * x[S.WAVE_YAW_RATE]
 
     def ship_inputs(self, x, inputs: Inputs) -> tuple[float, float, float, float]:
         return (inputs.rudder_rad - x[S.RUDDER_OFFSET], inputs.rps or 0.0, inputs.pitch_ratio or 0.0,
@@ -196,12 +224,11 @@ class ProcessModel:
             d_north = u * ch - v * sh + current_n
             d_east = u * sh + v * ch + current_e
             d_heading, du, dv, dr = r, 0.0, 0.0, 0.0
-        inv_tau_c = 1.0 / self.noise.current_tau_s
-        inv_tau_f = 1.0 / self.noise.force_tau_s
+        inv_tau_c, inv_tau_f = self._inv_tau_c, self._inv_tau_f
         # gyrocompass loop driven by the steady speed error of the northward ground speed
         v_north = u * ch - v * sh + current_n
         e_ss = gyrocompass.steady_speed_error_rad(v_north, self.lat_rad)
-        loop, loop_rate_dot = (self.loop @ x[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1]).tolist()
+        loop, loop_rate_dot = self.loop.dot(x[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1]).tolist()  # .dot, not @ (ekf)
         dx = [0.0] * N_STATES  # the calibration states are random constants
         dx[S.NORTH], dx[S.EAST], dx[S.HEADING], dx[S.U], dx[S.V], dx[S.R] = d_north, d_east, d_heading, du, dv, dr
         dx[S.CURRENT_N], dx[S.CURRENT_E] = -inv_tau_c * current_n, -inv_tau_c * current_e
@@ -213,28 +240,16 @@ class ProcessModel:
         dx = np.array(dx)
         if not with_jacobian:
             return dx, None
-        a = np.zeros((N_STATES, N_STATES))
+        a = self._a_fixed[model_based].copy()
         if model_based:
             jx, ju = inoue.jacobians(self.ship, ship_x, ship_u, current)
             a[:6, :6] = jx[:6, :6]
             a[:6, S.RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
-            a[S.U, S.FORCE_U] = a[S.V, S.FORCE_V] = a[S.R, S.FORCE_R] = 1.0
         else:
             a[S.NORTH, S.HEADING] = -u * sh - v * ch
             a[S.NORTH, S.U], a[S.NORTH, S.V] = ch, -sh
             a[S.EAST, S.HEADING] = u * ch - v * sh
             a[S.EAST, S.U], a[S.EAST, S.V] = sh, ch
-            a[S.HEADING, S.R] = 1.0
-        a[S.NORTH, S.CURRENT_N] = 1.0
-        a[S.EAST, S.CURRENT_E] = 1.0
-        a[S.FORCE_U, S.FORCE_U] = a[S.FORCE_V, S.FORCE_V] = a[S.FORCE_R, S.FORCE_R] = -inv_tau_f
-        a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -inv_tau_c
-        a[S.GPS_BIAS_N, S.GPS_BIAS_N] = a[S.GPS_BIAS_E, S.GPS_BIAS_E] = -self.gps_inv_tau
-        w0 = self.noise.wave_yaw_omega_rad_s
-        a[S.WAVE_YAW, S.WAVE_YAW_RATE] = 1.0
-        a[S.WAVE_YAW_RATE, S.WAVE_YAW] = -w0 * w0
-        a[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] = -2.0 * self.noise.wave_yaw_damping * w0
-        a[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1, S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = self.loop
         g = self.loop_drive * gyrocompass.speed_error_gradient(v_north, self.lat_rad)
         a[S.GYRO_LOOP_RATE, S.HEADING] = g * (-u * sh - v * ch)
         a[S.GYRO_LOOP_RATE, S.U] = g * ch

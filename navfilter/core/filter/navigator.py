@@ -35,7 +35,7 @@ CALIBRATION_STATES = (S.CURRENT_N, S.CURRENT_E, S.GPS_BIAS_N, S.GPS_BIAS_E, S.GY
                       S.FORCE_V, S.FORCE_R)
 """Slow sensor and disturbance states: held during the alignment after start-up, so a poor initial
 guess of position, heading or speed is not absorbed by them (Wulder 7.3.2.3: initial errors)."""
-GYRO_CONSIDERED = tuple(i for i in S if i not in (S.HEADING, S.R, S.GYRO_BIAS, S.GYRO_LOOP, S.GYRO_LOOP_RATE,
+GYRO_CONSIDERED = tuple(i for i in range(N_STATES) if i not in (S.HEADING, S.R, S.GYRO_BIAS, S.GYRO_LOOP, S.GYRO_LOOP_RATE,
                                                   S.V, S.FORCE_V, S.FORCE_R, S.RUDDER_OFFSET, S.WAVE_YAW,
                                                   S.WAVE_YAW_RATE))
 """States a gyrocompass update does not correct (Schmidt consider states): heading and rate carry no usable
@@ -47,6 +47,11 @@ _GYRO_FROZEN = {aligning: tuple(sorted(set(CALIBRATION_STATES if aligning else (
                 for aligning in (False, True)}
 """States held in a heading or ROT update, during the alignment or after it (computed once, not per update)."""
 FILTERED_KINDS = (Kind.POSITION, Kind.GROUND_VELOCITY, Kind.HEADING, Kind.RATE_OF_TURN, Kind.WATER_SPEED)
+# kind groups of the hot path as frozensets: one hash, where a tuple costs a slow enum look-up per member
+_FILTERED = frozenset(FILTERED_KINDS)
+_HELD_INPUTS = frozenset((Kind.RUDDER, Kind.SHAFT, Kind.TORQUE))
+_GYRO_KINDS = frozenset((Kind.HEADING, Kind.RATE_OF_TURN))
+_LAGGED_KINDS = frozenset((Kind.RATE_OF_TURN, Kind.WATER_SPEED))  # output lags of the ROT and the log
 DEVICE_OF_KIND = {
     Kind.POSITION: "gps", Kind.GROUND_VELOCITY: "gps", Kind.POSITION_SIGMA: "gps", Kind.HEADING: "gyrocompass",
     Kind.RATE_OF_TURN: "gyrocompass", Kind.WATER_SPEED: "speed_log", Kind.ATTITUDE: "vru", Kind.RUDDER: "rudder",
@@ -90,6 +95,17 @@ class FilterOptions:
     initial_state: dict | None = None  # overrides of the first state (tests: start from a poor guess)
     extra_variance: dict = field(default_factory=dict)  # "<source>:<kind>" -> variance added to R (e.g. a
     # quantised heading: step^2 / 12), for devices whose error the sensor TOML does not describe
+
+
+def _invalid_values(values) -> Reason | None:
+    """NON_FINITE if a value is not a finite number, else OUT_OF_RANGE if one is beyond its physical limit."""
+    out_of_range = False
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            return Reason.NON_FINITE
+        limit = _RANGES.get(name)
+        out_of_range = out_of_range or (limit is not None and abs(value) > limit)
+    return Reason.OUT_OF_RANGE if out_of_range else None
 
 
 def _copy_source(h):
@@ -157,15 +173,13 @@ class Navigator:
     # ----------------------------------------------------------------------------- input side
     def push(self, m: Measurement) -> None:
         """Queue a measurement (validated here; rejections are counted, never raised)."""
-        health = self.health.received(m.source, m.kind.value, m.t_meas_s)
-        if not math.isfinite(m.t_meas_s) or not all(isinstance(v, (int, float)) and math.isfinite(v)
-                                                     for v in m.values.values()):
-            self.health.rejected(health, Reason.NON_FINITE)
+        kind = m.kind.value
+        health = self.health.received(m.source, kind, m.t_meas_s)
+        invalid = Reason.NON_FINITE if not math.isfinite(m.t_meas_s) else _invalid_values(m.values)
+        if invalid is not None:
+            self.health.rejected(health, invalid)
             return
-        if any(abs(v) > _RANGES[k] for k, v in m.values.items() if k in _RANGES):
-            self.health.rejected(health, Reason.OUT_OF_RANGE)
-            return
-        key = (m.source, m.kind.value, bool(m.values.get("from_rmc")))
+        key = (m.source, kind, bool(m.values.get("from_rmc")))
         if self._last_key.get(key) == m.t_meas_s:
             self.health.rejected(health, Reason.DUPLICATE)
             return
@@ -305,7 +319,7 @@ class Navigator:
     # ----------------------------------------------------------------------------- measurements
     def _process(self, m: Measurement, outputs: list[Output]) -> None:
         health = self.health.source(m.source, m.kind.value)
-        if m.kind in (Kind.RUDDER, Kind.SHAFT, Kind.TORQUE):
+        if m.kind in _HELD_INPUTS:
             # held inputs take effect at the next step boundary (<= one output period later): causal and cheap
             if self.t_s is None:
                 self._hold_input(m)
@@ -313,7 +327,7 @@ class Navigator:
                 self._pending_inputs.append(m)
             self.health.accepted(health, m.t_meas_s)
             return
-        if m.kind in FILTERED_KINDS and self.t_s is not None:
+        if m.kind in _FILTERED and self.t_s is not None:
             self._predict_to(m.t_meas_s, outputs)
             self._flush_covariance()
         if False:
@@ -323,7 +337,7 @@ class Navigator:
                             m.values.get("heave_m"))
             self.inputs.roll_lf_rad = self.vru.estimate.roll_lf_rad
             self.health.accepted(health, m.t_meas_s)
-        elif m.kind in FILTERED_KINDS:
+        elif m.kind in _FILTERED:
             if self.t_s is None:
                 self._try_initialise(m, health, outputs)
             else:
@@ -359,14 +373,14 @@ class Navigator:
             self.health.rejected(health, Reason.LOW_QUALITY)
             return
         rates = None
-        if m.kind in (Kind.RATE_OF_TURN, Kind.WATER_SPEED):  # output lags of the ROT and the log
+        if m.kind in _LAGGED_KINDS:
             rates, _ = self.process.derivative(self.x, self.inputs, self._model_based)
         model = self.measurements.build(m, self.x, self._attitude(), rates)
         if model is None:
             self.health.rejected(health, Reason.INCOMPLETE)
             return
         gate = self._gates.get(len(model.z))
-        before = self.x[[S.NORTH, S.EAST]].copy()
+        north_before, east_before = self.x[S.NORTH], self.x[S.EAST]
         stream = (m.source, m.kind)
         scale = self._noise_scale.get(stream, 1.0)
         aligning = m.t_meas_s - self._t_initialised < self.options.alignment_s
@@ -374,7 +388,7 @@ class Navigator:
         extra = self.options.extra_variance.get(f"{m.source}:{m.kind.value}")
         if extra:
             r = r + np.eye(len(model.z)) * extra
-        if m.kind in (Kind.HEADING, Kind.RATE_OF_TURN):
+        if m.kind in _GYRO_KINDS:
             frozen = _GYRO_FROZEN[aligning]
         else:
             frozen = CALIBRATION_STATES if aligning else ()
@@ -398,7 +412,7 @@ class Navigator:
         self.x, self.p = x, ekf.bound_covariance(p, self._floor, self._ceiling)
         self.health.accepted(health, m.t_meas_s, innovation.nis, innovation.dof)
         if m.kind is Kind.POSITION:
-            jump = float(np.hypot(*(self.x[[S.NORTH, S.EAST]] - before)))
+            jump = float(np.hypot(self.x[S.NORTH] - north_before, self.x[S.EAST] - east_before))
             if jump > self.options.jump_report_m:
                 outputs.append(Output("event", m.t_meas_s, {"event": "position_reset", "delta_m": jump,
                                                             "after_s": m.t_meas_s - self._last_fix_s}))
@@ -454,7 +468,7 @@ class Navigator:
         if "rate_of_turn" in self._init:
             x[S.R] = self._init["rate_of_turn"].values["rate_rad_s"]
         for name, value in (self.options.initial_state or {}).items():
-            x[S[name.upper()]] += value
+            x[getattr(S, name.upper())] += value
         sig = self.options.initial_sigma
         var = np.zeros(N_STATES)
         var[[S.NORTH, S.EAST]] = sig["position_m"] ** 2
@@ -497,31 +511,32 @@ class Navigator:
         return mode, t_s - self._last_fix_s
 
     def _state_output(self) -> Output:
-        x, p, t = self.x, self.p, self.t_s
+        """The estimate at the fused time (on Python floats: the same values as numpy's scalars, cheaper)."""
+        x, t = self.x.tolist(), self.t_s
+        sd = np.sqrt(self.p.diagonal()).tolist()
         self.health.check_timeouts(t)
         mode, since_fix = self.mode(t)
-        lat, lon, _ = self.datum.to_geodetic(float(x[S.NORTH]), float(x[S.EAST]), 0.0)
+        lat, lon, _ = self.datum.to_geodetic(x[S.NORTH], x[S.EAST], 0.0)
         ch, sh = math.cos(x[S.HEADING]), math.sin(x[S.HEADING])
         v_n = x[S.U] * ch - x[S.V] * sh + x[S.CURRENT_N]
         v_e = x[S.U] * sh + x[S.V] * ch + x[S.CURRENT_E]
         e = self.vru.estimate
-        sd = np.sqrt(np.diag(p))
         values = {
-            "lat_rad": lat, "lon_rad": lon, "north_m": float(x[S.NORTH]), "east_m": float(x[S.EAST]),
-            "heading_rad": float(x[S.HEADING]), "sog_mps": math.hypot(v_n, v_e), "cog_rad": math.atan2(v_e, v_n),
-            "u_mps": float(x[S.U]), "v_mps": float(x[S.V]), "r_radps": float(x[S.R]),
-            "heading_total_rad": float(wrap_pi(x[S.HEADING] + x[S.WAVE_YAW])),
-            "r_total_radps": float(x[S.R] + x[S.WAVE_YAW_RATE]), "wave_yaw_rad": float(x[S.WAVE_YAW]),
+            "lat_rad": lat, "lon_rad": lon, "north_m": x[S.NORTH], "east_m": x[S.EAST],
+            "heading_rad": x[S.HEADING], "sog_mps": math.hypot(v_n, v_e), "cog_rad": math.atan2(v_e, v_n),
+            "u_mps": x[S.U], "v_mps": x[S.V], "r_radps": x[S.R],
+            "heading_total_rad": wrap_pi(x[S.HEADING] + x[S.WAVE_YAW]),
+            "r_total_radps": x[S.R] + x[S.WAVE_YAW_RATE], "wave_yaw_rad": x[S.WAVE_YAW],
             "wave_yaw_sigma_rad": self.options.noise.wave_yaw_sigma_rad * math.sqrt(self.inputs.wave_variance_scale),
-            "current_n_mps": float(x[S.CURRENT_N]), "current_e_mps": float(x[S.CURRENT_E]),
+            "current_n_mps": x[S.CURRENT_N], "current_e_mps": x[S.CURRENT_E],
             "roll_rad": e.roll_rad, "pitch_rad": e.pitch_rad, "heave_m": e.heave_m,
-            "sigma_north_m": float(sd[S.NORTH]), "sigma_east_m": float(sd[S.EAST]),
-            "sigma_heading_rad": float(sd[S.HEADING]), "sigma_u_mps": float(sd[S.U]), "sigma_v_mps": float(sd[S.V]),
-            "sigma_r_radps": float(sd[S.R]), "sigma_current_mps": float(math.hypot(sd[S.CURRENT_N], sd[S.CURRENT_E])),
+            "sigma_north_m": sd[S.NORTH], "sigma_east_m": sd[S.EAST],
+            "sigma_heading_rad": sd[S.HEADING], "sigma_u_mps": sd[S.U], "sigma_v_mps": sd[S.V],
+            "sigma_r_radps": sd[S.R], "sigma_current_mps": math.hypot(sd[S.CURRENT_N], sd[S.CURRENT_E]),
             "mode": mode, "time_since_fix_s": since_fix, "process_model": "model" if self._model_based else "kinematic",
-            "gps_bias_n_m": float(x[S.GPS_BIAS_N]), "gps_bias_e_m": float(x[S.GPS_BIAS_E]),
-            "gyro_error_rad": float(x[S.GYRO_BIAS] + x[S.GYRO_LOOP]), "log_scale": float(x[S.LOG_SCALE]),
-            "log_offset_u_mps": float(x[S.LOG_OFFSET_U]), "rudder_offset_rad": float(x[S.RUDDER_OFFSET]),
+            "gps_bias_n_m": x[S.GPS_BIAS_N], "gps_bias_e_m": x[S.GPS_BIAS_E],
+            "gyro_error_rad": x[S.GYRO_BIAS] + x[S.GYRO_LOOP], "log_scale": x[S.LOG_SCALE],
+            "log_offset_u_mps": x[S.LOG_OFFSET_U], "rudder_offset_rad": x[S.RUDDER_OFFSET],
         }
         return Output("state", t, values)
 
