@@ -21,8 +21,10 @@ and a last health published, session closed, exit 0.
 
 Threads: the zenoh callback only time-stamps a sample and puts it on an unbounded queue; it runs
 in zenoh's receiving thread (``indirect=False``), because the default hand-over to a Python thread
-can drop samples when that thread lags. The main loop takes samples off the queue, fuses them and
-publishes. (Fusing inside the callback saves one thread wake-up, ~0.05 ms, but a slow step then
+can drop samples when that thread lags. The main loop takes samples off the queue and fuses them; each
+state is published from the Navigator's ``on_state`` hook the moment it is made, before the
+rest of the step (the measurement that carried the filter past the grid time is fused after it).
+(Fusing inside the callback saves one thread wake-up, ~0.05 ms, but a slow step then
 back-pressures the link, and under load samples were lost: measured, so not done.)
 """
 
@@ -259,7 +261,9 @@ class Daemon:
                  log: JsonLog | None = None):
         self.config, self.session, self.clock, self.log = config, session, clock, log or JsonLog(clock=clock)
         self.stream = make_stream(config.ship, config.suite, config.filter_options(), config.fusion_delay_s,
-                                  config.datum, max_clock_offset_s=config.max_clock_offset_s, max_pending=20_000)
+                                  config.datum, on_state=self._publish_state,
+                                  max_clock_offset_s=config.max_clock_offset_s, max_pending=20_000)
+        self._pubs: dict = {}
         self._live = config.clock == "arrival"
         self._samples: queue.SimpleQueue = queue.SimpleQueue()
         self._latest_state: bytes | None = None
@@ -296,6 +300,7 @@ class Daemon:
         pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "health": s.declare_publisher(health_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "nmea": s.declare_publisher(nmea_out_key(prefix), encoding=zenoh.Encoding.TEXT_PLAIN, **block)}
+        self._pubs = pubs
         queryables = [s.declare_queryable(state_key(prefix), self._on_query(lambda: self._latest_state,
                                                                             state_key(prefix))),
                       s.declare_queryable(config_key(prefix), self._on_query(lambda: self._config_json,
@@ -312,10 +317,10 @@ class Daemon:
         try:
             while not stop.is_set():
                 try:
-                    self._process(self._samples.get(timeout=tick_s), pubs)
+                    self._process(self._samples.get(timeout=tick_s))
                 except queue.Empty:
                     if self._live:
-                        self._publish(self.stream.tick(self.clock()), pubs)
+                        self._log_events(self.stream.tick(self.clock()))
                 changed = self._changed()  # always evaluated: it keeps the last signature
                 if changed or self.clock() >= next_health:
                     self._publish_health(pubs["health"])
@@ -324,8 +329,8 @@ class Daemon:
             for subscriber in subscribers:
                 subscriber.undeclare()
             while not self._samples.empty():
-                self._process(self._samples.get_nowait(), pubs)
-            self._publish(self.stream.flush(), pubs)
+                self._process(self._samples.get_nowait())
+            self._log_events(self.stream.flush())
             self._publish_health(pubs["health"], final=True)
             time.sleep(_LINGER_S)
             token.undeclare()
@@ -335,7 +340,7 @@ class Daemon:
         return self.counters
 
     # ----------------------------------------------------------------------------------- samples
-    def _process(self, item: tuple[float, str, bytes], pubs: dict) -> None:
+    def _process(self, item: tuple[float, str, bytes]) -> None:
         t_arrival_s, key, payload = item
         try:
             kind, source = source_of(key, self.config.prefix)
@@ -362,7 +367,7 @@ class Daemon:
         for reason, detail in fed.rejections:
             counts["rejected"] += 1
             self._log_rejection(key, reason, detail)
-        self._publish(fed.outputs, pubs)
+        self._log_events(fed.outputs)
         self._latency_s.append(self.clock() - t_arrival_s)
 
     def _log_rejection(self, key: str, reason: str, detail: str) -> None:
@@ -374,24 +379,28 @@ class Daemon:
         self.log("warning", "rejected", key=key, reason=reason, detail=detail[:200],
                  suppressed_since_last=self._suppressed.pop(reason, 0))
 
-    def _publish(self, outputs: list[Output], pubs: dict) -> None:
+    def _log_events(self, outputs: list[Output]) -> None:
+        """Log the events among a step's outputs (its states went out through ``_publish_state``)."""
         for out in outputs:
             if out.kind != "state":
                 self.log("info", out.values.get("event", "event"), t_meas=out.t_s,
                          **finite_json({k: v for k, v in out.values.items() if k != "event"}))
-                continue
-            data = json.dumps(state_message(self.config.vessel, out)).encode()
-            pubs["state"].put(data)
-            self._latest_state = data
-            if self.counters["states"] % self._nmea_every == 0:
-                try:
-                    text = "".join(line + "\r\n" for line in nmea_lines(out.t_s, out.values, self._fix_values))
-                except ValueError as err:  # a value NMEA cannot carry: skip this output, never stop
-                    self.log("error", "nmea_out_failed", t_meas=out.t_s, error=str(err))
-                else:
-                    pubs["nmea"].put(text)
-                    self.counters["nmea_out"] += 1
-            self.counters["states"] += 1
+
+    def _publish_state(self, out: Output) -> None:
+        """The Navigator's ``on_state``: publish an estimate the moment it is made (and NMEA at its rate)."""
+        pubs = self._pubs
+        data = json.dumps(state_message(self.config.vessel, out)).encode()
+        pubs["state"].put(data)
+        self._latest_state = data
+        if self.counters["states"] % self._nmea_every == 0:
+            try:
+                text = "".join(line + "\r\n" for line in nmea_lines(out.t_s, out.values, self._fix_values))
+            except ValueError as err:  # a value NMEA cannot carry: skip this output, never stop
+                self.log("error", "nmea_out_failed", t_meas=out.t_s, error=str(err))
+            else:
+                pubs["nmea"].put(text)
+                self.counters["nmea_out"] += 1
+        self.counters["states"] += 1
 
     # ----------------------------------------------------------------------------------- health
     def _changed(self) -> bool:

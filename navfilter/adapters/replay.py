@@ -95,12 +95,13 @@ def withholding(withhold: Iterable[Withhold]):
 
 
 def make_stream(ship, suite, options: FilterOptions = FilterOptions(), fusion_delay_s: float = 0.5,
-                datum: Datum | None = None, withhold: Iterable[Withhold] = (), **limits) -> LiveStream:
+                datum: Datum | None = None, withhold: Iterable[Withhold] = (), on_state=None, **limits) -> LiveStream:
     """The shared live stream (navfilter.core.filter.stream) with the NMEA 0183 and JSON decoders.
 
+    ``on_state``: the Navigator's hook for each estimate as it is made (the daemon publishes from it).
     ``limits``: ``max_clock_offset_s``, ``jump_accept_after``, ``max_pending`` of LiveStream."""
-    return LiveStream(lambda d: Navigator(ship, suite, d, options), nmea_line, json_measurement, fusion_delay_s,
-                      datum, withholding(withhold), **limits)
+    return LiveStream(lambda d: Navigator(ship, suite, d, options, on_state), nmea_line, json_measurement,
+                      fusion_delay_s, datum, withholding(withhold), **limits)
 
 
 def raw_samples(path: Path) -> Iterator[tuple[str, str, str, float | None]]:

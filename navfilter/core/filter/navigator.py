@@ -5,6 +5,9 @@ fuses everything measured up to the horizon t_h in time order, propagating the c
 model between measurements in sub-steps, and emits an estimate at each output-grid time the
 timeline passes. The caller chooses the horizon: replay uses the log's arrival times minus a
 fusion delay, the daemon its clock minus the same delay — so live and replayed results agree.
+Each estimate is also handed to ``on_state`` (optional) the moment it is made, before the
+measurement that carried the timeline past its grid time is fused: a live publisher sends it at
+once instead of after the whole step (the returned outputs are the same either way).
 A measurement older than the fused time but inside ``history_s`` rewinds: the state is
 restored from the snapshot before it and the later measurements are fused again; older ones
 are rejected as late. Deterministic: same measurements in the same order -> same outputs.
@@ -15,6 +18,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 
@@ -133,8 +137,9 @@ class _Snapshot:
 
 
 class Navigator:
-    def __init__(self, ship: ShipParams, suite: SensorSuite, datum: Datum, options: FilterOptions = FilterOptions()):
-        self.ship, self.suite, self.datum, self.options = ship, suite, datum, options
+    def __init__(self, ship: ShipParams, suite: SensorSuite, datum: Datum, options: FilterOptions = FilterOptions(),
+                 on_state: Callable[[Output], None] | None = None):
+        self.ship, self.suite, self.datum, self.options, self.on_state = ship, suite, datum, options, on_state
         self.process = ProcessModel(ship, suite, options.noise, datum.lat_rad)
         self.measurements = MeasurementModels(suite, datum, options.inflation, options.noise.wave_yaw_omega_rad_s,
                                               options.noise.wave_yaw_damping)
@@ -290,8 +295,11 @@ class Navigator:
             if self.t_s >= self._next_output_s:
                 self._snapshot()
                 if self.t_s > self._emitted_until:
-                    outputs.append(self._state_output())
+                    state = self._state_output()
+                    outputs.append(state)
                     self._emitted_until = self.t_s
+                    if self.on_state is not None:
+                        self.on_state(state)
                 self._next_output_s = (round(self._next_output_s / period) + 1) * period
 
     def _model_plausible(self) -> bool:
