@@ -28,9 +28,12 @@ from navfilter.core.disturbances.wind import (
     GustyWind,
     WindageParams,
     harris_integral_time_scale_s,
+    BLENDERMANN_COEFFICIENTS,
     relative_wind,
+    wind_coefficient_slopes,
     wind_coefficients,
     wind_force,
+    wind_load_body,
 )
 
 RHO_WATER = 1025.0
@@ -168,6 +171,37 @@ def test_wind_coefficients_are_mirror_symmetric():
 )
 def test_wind_coefficients_match_mss_formula_by_hand(angle_deg, expected):
     assert wind_coefficients(np.radians(angle_deg), WINDAGE) == pytest.approx(expected, rel=1e-6, abs=1e-12)
+
+
+@pytest.mark.parametrize("vessel_type", sorted(BLENDERMANN_COEFFICIENTS))
+def test_float_wind_load_equals_wind_force_of_relative_wind(rng, vessel_type):
+    """wind_load_body (the filter's float twin) = wind_force(*relative_wind(...)) for every Blendermann row."""
+    windage = WindageParams(40.0, 160.0, 44.0, 2.0, vessel_type)
+    for _ in range(200):
+        u_air, v_air = rng.normal(0.0, 8.0, 2)
+        expected = wind_force(math.hypot(u_air, v_air), math.atan2(-v_air, -u_air), windage)
+        assert np.allclose(wind_load_body(u_air, v_air, windage), expected, rtol=1e-12, atol=1e-9)
+        assert np.allclose(wind_load_body(u_air, v_air, windage, with_gradient=True)[0], expected, rtol=1e-12,
+                           atol=1e-9)
+
+
+@pytest.mark.parametrize("vessel_type", ["research vessel", "cargo vessel, loaded", "tanker, loaded"])
+def test_wind_load_gradient_and_coefficient_slopes_match_central_differences(rng, vessel_type):
+    windage = WindageParams(40.0, 160.0, 44.0, 2.0, vessel_type)
+    h = 1e-6
+    for _ in range(100):
+        gamma = rng.uniform(-np.pi, np.pi)
+        if min(abs(abs(gamma) - np.pi / 2), abs(gamma), np.pi - abs(gamma)) < 1e-3:
+            continue  # CD_l_AF switches bow/stern at 90 deg (a kink); |gamma| kinks at 0 and pi
+        numeric = (np.array(wind_coefficients(gamma + h, windage)) - wind_coefficients(gamma - h, windage)) / (2 * h)
+        assert np.allclose(wind_coefficient_slopes(gamma, windage), numeric, rtol=1e-6, atol=1e-8)
+        speed = rng.uniform(1.0, 20.0)
+        u_air, v_air = -speed * math.cos(gamma), -speed * math.sin(gamma)
+        _, gradient = wind_load_body(u_air, v_air, windage, with_gradient=True)
+        numeric = np.column_stack([
+            (np.array(wind_load_body(u_air + h, v_air, windage)) - wind_load_body(u_air - h, v_air, windage)) / (2 * h),
+            (np.array(wind_load_body(u_air, v_air + h, windage)) - wind_load_body(u_air, v_air - h, windage)) / (2 * h)])
+        assert np.allclose(gradient, numeric, rtol=1e-6, atol=1e-6 * np.max(np.abs(numeric)))
 
 
 def test_wind_force_scales_coefficients_by_areas():

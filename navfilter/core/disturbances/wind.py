@@ -221,3 +221,71 @@ class GustyWind:
         self._direction_dev_rad = float(
             gauss_markov_step(self._direction_dev_rad, dt_s, self.tau_s, self._direction_sigma_rad, self._rng)
         )
+
+
+def wind_load_body(u_air_mps: float, v_air_mps: float, params: WindageParams, rho_air=AIR_DENSITY_KG_M3,
+                   with_gradient: bool = False):
+    """[X, Y, N] of the air moving past the ship at (u_air, v_air) — body axes, the velocity the air blows
+    TOWARD relative to the ship — on Python floats, optionally with d[X, Y, N] / d(u_air, v_air).
+
+    The same formulas as ``wind_force(*relative_wind(...))`` (V_r = |(u_air, v_air)|, gamma =
+    atan2(-v_air, -u_air)); tests check both agree. The navigation filter calls it for every evaluation
+    of its process model, where numpy's per-call overhead on scalars would cost ~20 us each time.
+
+    Gradient (chain rule; q = rho V_r^2 / 2, C'(gamma) from :func:`wind_coefficient_slopes`):
+        d tau_i / d a = rho a A_i C_i(gamma) + q A_i C_i'(gamma) d gamma / d a,
+        d gamma / d u_air = -v_air / V_r^2,  d gamma / d v_air = u_air / V_r^2,
+    so q d gamma / d a = (rho / 2) (-v_air, u_air): no singularity in calm air.
+
+    Returns
+    -------
+    (X, Y, N) floats, or ((X, Y, N), ((dX/du, dX/dv), (dY/du, dY/dv), (dN/du, dN/dv))) with the gradient.
+    """
+    speed_sq = u_air_mps * u_air_mps + v_air_mps * v_air_mps
+    gamma = math.atan2(-v_air_mps, -u_air_mps)
+    c_x, c_y, c_n, dc_x, dc_y, dc_n = _coefficients_float(gamma, params, with_gradient)
+    q = 0.5 * rho_air * speed_sq
+    a_f, a_l, length = params.frontal_area_m2, params.lateral_area_m2, params.length_oa_m
+    areas = (a_f, a_l, a_l * length)
+    load = (q * c_x * a_f, q * c_y * a_l, q * c_n * a_l * length)
+    if not with_gradient:
+        return load
+    half = 0.5 * rho_air
+    gradient = tuple((rho_air * u_air_mps * area * c + half * -v_air_mps * area * dc,
+                      rho_air * v_air_mps * area * c + half * u_air_mps * area * dc)
+                     for area, c, dc in zip(areas, (c_x, c_y, c_n), (dc_x, dc_y, dc_n)))
+    return load, gradient
+
+
+def _coefficients_float(gamma: float, params: WindageParams, with_slopes: bool):
+    """C_X, C_Y, C_N of :func:`wind_coefficients` at one angle in [-pi, pi], and their slopes d/d gamma
+    (zeros unless ``with_slopes``). With g = |gamma|, k = (delta/2)(1 - CD_l/CD_t):
+        den' = -2 k sin(4 g),  c_x' = CD_l_AF (sin g den + cos g den') / den^2,
+        c_y_port' = CD_t (cos g den - sin g den') / den^2,  c_n_port' = -0.18 c_y_port + (s_L/L_oa - 0.18 (g - pi/2)) c_y_port',
+    and d/d gamma = sign(gamma) d/dg for the even C_X, -d/dg for C_Y = -sign(gamma) c_y_port (odd), same for C_N."""
+    cd_t, cd_l_af_bow, cd_l_af_stern, delta = BLENDERMANN_COEFFICIENTS[params.vessel_type]
+    g = abs(gamma)
+    cd_l_af = cd_l_af_bow if g <= math.pi / 2.0 else cd_l_af_stern
+    cd_l = cd_l_af * params.frontal_area_m2 / params.lateral_area_m2
+    k = 0.5 * delta * (1.0 - cd_l / cd_t)
+    sin_g, cos_g = math.sin(g), math.cos(g)
+    s2 = math.sin(2.0 * g)
+    den = 1.0 - k * s2 * s2
+    c_x = -cd_l_af * cos_g / den
+    c_y_port = cd_t * sin_g / den
+    arm = params.lateral_centre_x_m / params.length_oa_m - 0.18 * (g - math.pi / 2.0)
+    c_n_port = arm * c_y_port
+    side = 1.0 if gamma < 0.0 else -1.0
+    if not with_slopes:
+        return c_x, side * c_y_port, side * c_n_port, 0.0, 0.0, 0.0
+    d_den = -2.0 * k * math.sin(4.0 * g)
+    d_c_x = cd_l_af * (sin_g * den + cos_g * d_den) / (den * den)
+    d_c_y_port = cd_t * (cos_g * den - sin_g * d_den) / (den * den)
+    d_c_n_port = -0.18 * c_y_port + arm * d_c_y_port
+    sign = 1.0 if gamma > 0.0 else (-1.0 if gamma < 0.0 else 0.0)
+    return c_x, side * c_y_port, side * c_n_port, sign * d_c_x, -d_c_y_port, -d_c_n_port
+
+
+def wind_coefficient_slopes(angle_rad: float, params: WindageParams) -> tuple[float, float, float]:
+    """d(C_X, C_Y, C_N) / d gamma of :func:`wind_coefficients` at one apparent wind angle (rad)."""
+    return _coefficients_float(float(wrap_pi(angle_rad)), params, True)[3:]
