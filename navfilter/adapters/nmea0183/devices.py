@@ -2,7 +2,7 @@
 
 GPS: GGA, RMC, VTG, GST (no fix: GGA quality 0 and RMC status V with empty fields);
 gyrocompass: HDT, ROT; speed log: VBW (dual axis) or VHW; VRU: $PASHR or TSS1;
-rudder: RSA; propulsion: RPM (shaft, with pitch %) and XDR shaft torque.
+rudder: RSA; propulsion: RPM (shaft, with pitch %) and XDR shaft torque; anemometer: MWV (relative).
 Every line carries the measurement time and the device's source in its TAG block.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from navfilter.core.sensors.actuators import PropulsionOutput, RudderOutput
+from navfilter.core.sensors.anemometer import AnemometerOutput
 from navfilter.core.sensors.gnss import GnssFix
 from navfilter.core.sensors.gyrocompass import GyroOutput
 from navfilter.core.sensors.speed_log import SpeedLogOutput
@@ -59,6 +60,8 @@ def device_sentences(device: str, params, output) -> list[str]:
         if output.torque_nm is not None:
             lines.append(encode.xdr_torque(output.torque_nm, 1, talker=params.talker))
         return lines
+    if isinstance(output, AnemometerOutput):
+        return [encode.mwv(output.angle_rad, output.speed_mps, "R", params.speed_units, talker=params.talker)]
     raise TypeError(f"no NMEA mapping for {device} output {type(output).__name__}")
 
 

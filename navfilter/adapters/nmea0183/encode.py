@@ -15,6 +15,8 @@ Sign conventions at this edge (navfilter inside -> device on the wire):
 * Rudder (RSA): + bow to starboard inside and on the wire (NMEA: "-" = bow turns to port).
 * ROT: + bow to starboard inside and on the wire (NMEA: "-" = bow turns to port).
 * VBW transverse speed: + starboard inside (body y) and on the wire ("-" = port).
+* MWV wind angle: the direction the wind comes FROM relative to the bow, clockwise (+ from
+  starboard, (-pi, pi]) inside; 0-360 degrees clockwise from the bow on the wire.
 * Shaft torque (project convention, no NMEA sentence exists): XDR quadruple
   ``G,<torque N·m>,,SHAFT_TORQUE_<n>`` (generic transducer, value in N·m, units empty).
 """
@@ -207,6 +209,21 @@ def xdr_torque(torque_nm, shaft_number, talker="ER") -> str:
     if not 0 <= int(shaft_number) <= 99:
         raise ValueError("shaft number must be 0-99")
     return sentence(talker, "XDR", ["G", _fmt(torque_nm, 1), "", f"SHAFT_TORQUE_{int(shaft_number)}"])
+
+
+def mwv(angle_rad, speed_mps, reference="R", units="N", valid=True, talker="WI") -> str:
+    """MWV, wind speed and angle (NMEA 0183 v4.10): angle 0-360 degrees clockwise from the bow (the
+    direction the wind comes from), reference R (relative, apparent) or T (true/theoretical), speed in
+    N (knots), M (m/s) or K (km/h), status A (valid) or V. One decimal, as masthead units send."""
+    if reference not in ("R", "T"):
+        raise ValueError(f"MWV reference must be 'R' or 'T', got {reference!r}")
+    scale = {"N": 1.0 / KNOT_MPS, "M": 1.0, "K": 3.6}.get(units)
+    if scale is None:
+        raise ValueError(f"MWV speed units must be N, M or K, got {units!r}")
+    if _finite(speed_mps) < 0.0:
+        raise ValueError("MWV wind speed must be >= 0")
+    return sentence(talker, "MWV", [_deg_0_360(angle_rad, 1), reference, _fmt(float(speed_mps) * scale, 1), units,
+                                    "A" if valid else "V"])
 
 
 def _finite(value) -> float:

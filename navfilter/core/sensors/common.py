@@ -21,7 +21,7 @@ class TruthSample:
     datum; ``velocity_ned_mps`` is over ground; ``water_velocity_body_mps`` is the ship's velocity
     relative to the water (u, v; current removed) including the wave-induced motion, minus the wave
     orbital velocity at the speed-log depth; ``accel_body_mps2`` is the reference point's
-    acceleration over ground in body axes (no gravity).
+    acceleration over ground in body axes (no gravity). ``wind_*`` is the true wind over ground.
     """
 
     t_s: float
@@ -41,6 +41,8 @@ class TruthSample:
     rps: float
     pitch_ratio: float
     torque_nm: float
+    wind_speed_mps: float = 0.0  # true wind at the masthead height (the simulator's 10 m wind), m/s
+    wind_from_rad: float = 0.0  # direction it comes from, clockwise from north
 
 
 def body_to_ned(roll_rad: float, pitch_rad: float, heading_rad: float) -> np.ndarray:

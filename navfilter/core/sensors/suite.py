@@ -1,6 +1,7 @@
 """A ship's sensor suite: which devices, where they sit, how they err (``config/sensors/*.toml``).
 
-Sections ``[gps]``, ``[gyrocompass]``, ``[speed_log]``, ``[vru]``, ``[rudder]``, ``[propulsion]``;
+Sections ``[gps]``, ``[gyrocompass]``, ``[speed_log]``, ``[vru]``, ``[rudder]``, ``[propulsion]``,
+``[anemometer]``;
 a missing section means the ship has no such device. Keys are the fields of the parameter
 dataclasses (SI units, radians); keys ending in ``_deg`` are converted to ``_rad`` here, so the
 files can be written in the units a navigator reads.
@@ -13,6 +14,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 from .actuators import PropulsionSensorParams, RudderSensorParams
+from .anemometer import AnemometerParams
 from .gnss import GnssParams
 from .gyrocompass import GyrocompassParams
 from .speed_log import SpeedLogParams
@@ -25,6 +27,7 @@ _SECTIONS = {
     "vru": VruParams,
     "rudder": RudderSensorParams,
     "propulsion": PropulsionSensorParams,
+    "anemometer": AnemometerParams,  # last: the simulator numbers the devices' random streams in this order
 }
 
 
@@ -37,6 +40,7 @@ class SensorSuite:
     vru: VruParams | None = None
     rudder: RudderSensorParams | None = None
     propulsion: PropulsionSensorParams | None = None
+    anemometer: AnemometerParams | None = None
 
     def devices(self) -> dict[str, Any]:
         """{section name: params} of the devices present."""

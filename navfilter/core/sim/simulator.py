@@ -24,6 +24,7 @@ from navfilter.core.disturbances.current import CurrentParams, GaussMarkovCurren
 from navfilter.core.disturbances.wind import GustyWind, relative_wind, wind_force
 from navfilter.core.geodesy import Datum
 from navfilter.core.sensors.actuators import PropulsionSensorSimulator, RudderSensorSimulator
+from navfilter.core.sensors.anemometer import AnemometerSimulator
 from navfilter.core.sensors.common import TruthSample
 from navfilter.core.sensors.gnss import GnssSimulator
 from navfilter.core.sensors.gyrocompass import GyrocompassSimulator
@@ -67,7 +68,7 @@ class SimulationSettings:
 
 @dataclass(frozen=True)
 class SensorEvent:
-    device: str  # suite section: gps, gyrocompass, speed_log, vru, rudder, propulsion
+    device: str  # suite section: gps, gyrocompass, speed_log, vru, rudder, propulsion, anemometer
     source: str
     t_meas_s: float
     t_arrival_s: float
@@ -88,6 +89,7 @@ def _make_sensors(suite: SensorSuite, ship: ShipParams, datum: Datum, rng: np.ra
         "vru": VruSimulator,
         "rudder": RudderSensorSimulator,
         "propulsion": lambda p, g: PropulsionSensorSimulator(p, ship.propulsion.max_pitch_ratio, g),
+        "anemometer": AnemometerSimulator,
     }
     # one independent stream per device, so adding a device never changes another's noise
     streams = rng.spawn(len(makers))
@@ -192,7 +194,8 @@ def run(ship: ShipParams, suite: SensorSuite, trial: Trial, environment: Environ
             return dy
 
         x_next, dx = _rk4(f, x, dt)
-        truth = _truth_sample(ship, x, dx, ship_inputs, current_ne, components, hull_waves, settings, t, log_depth)
+        truth = _truth_sample(ship, x, dx, ship_inputs, current_ne, components, hull_waves, settings, t, log_depth,
+                              wind)
         if k % truth_every == 0:
             yield TruthEvent(t, _truth_record(truth, x, current_ne, wind))
         for name, sim in sensors.items():
@@ -206,7 +209,8 @@ def run(ship: ShipParams, suite: SensorSuite, trial: Trial, environment: Environ
         wind.step(dt)
 
 
-def _truth_sample(ship, x, dx, inputs, current_ne, components, hull_waves, settings, t, log_depth) -> TruthSample:
+def _truth_sample(ship, x, dx, inputs, current_ne, components, hull_waves, settings, t, log_depth,
+                  wind) -> TruthSample:
     """Total motion = low-frequency state + first-order wave motion (superposition)."""
     heading, u, v, r, roll, roll_rate = x[2], x[3], x[4], x[5], x[6], x[7]
     ch, sh = math.cos(heading), math.sin(heading)
@@ -236,6 +240,7 @@ def _truth_sample(ship, x, dx, inputs, current_ne, components, hull_waves, setti
         velocity_ned_mps=(float(vel_n), float(vel_e), 0.0), rate_body_rad_s=tuple(float(q) for q in rate),
         accel_body_mps2=tuple(float(a) for a in accel), water_velocity_body_mps=(float(water[0]), float(water[1])),
         rudder_rad=float(x[-1]), rps=float(inputs[1]), pitch_ratio=float(inputs[2]), torque_nm=float(inputs[3]),
+        wind_speed_mps=float(wind.speed_mps), wind_from_rad=float(wind.from_rad),
     )
 
 
