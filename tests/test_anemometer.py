@@ -1,4 +1,5 @@
-"""The anemometer: simulated apparent wind against closed forms and MWV on the wire."""
+"""The anemometer: simulated apparent wind against closed forms, MWV on the wire, and the filter's wind input
+(true wind reconstruction, gating and rejection, the wind load in the process model, going stale)."""
 
 import math
 from dataclasses import replace
@@ -11,9 +12,13 @@ from navfilter.adapters.nmea0183 import decode, encode
 from navfilter.adapters.nmea0183.devices import device_sentences
 from navfilter.adapters.nmea0183.to_measurement import to_measurements
 from navfilter.config import load_sensor_suite
-from navfilter.core.disturbances.wind import relative_wind
+from navfilter.core.disturbances.wind import relative_wind, wind_force
+from navfilter.core.filter import wind_input
+from navfilter.core.filter.health import Status
+from navfilter.core.filter.model import N_STATES, Inputs, S
+from navfilter.core.filter.navigator import Navigator
 from navfilter.core.geodesy import Datum
-from navfilter.core.measurement import Kind
+from navfilter.core.measurement import Kind, Measurement
 from navfilter.core.sensors.anemometer import (AnemometerOutput, AnemometerParams, AnemometerSimulator,
                                                level_air_velocity)
 from navfilter.core.sensors.common import TruthSample
@@ -141,3 +146,175 @@ def test_device_sends_mwv_relative_in_its_units():
     params = replace(load_sensor_suite("full").anemometer, speed_units="M")
     (line,) = device_sentences("anemometer", params, AnemometerOutput(0.0, 7.25, math.radians(-90.0)))
     assert line.startswith("$WIMWV,270.0,R,7.2,M,A*") or line.startswith("$WIMWV,270.0,R,7.3,M,A*")
+
+
+# ------------------------------------------------------------------------------------------- the filter side
+def filter_state(heading=0.3, u=4.0, v=0.2, r=0.0, current=(0.3, -0.2)):
+    x = np.zeros(N_STATES)
+    x[S.HEADING], x[S.U], x[S.V], x[S.R] = heading, u, v, r
+    x[S.CURRENT_N], x[S.CURRENT_E] = current
+    return x
+
+
+@pytest.mark.parametrize("r", [0.0, 0.03])
+def test_true_wind_reconstruction_inverts_the_device(r):
+    """A perfect, lag-free masthead anemometer on a ship in steady motion (turning at r, with current): the
+    filter's true wind from its reading, at the true state, is the simulated true wind."""
+    params = replace(PERFECT, lever_arm_m=(-2.0, 1.0, -12.0))
+    x = filter_state(r=r)
+    heading = x[S.HEADING]
+    ch, sh = math.cos(heading), math.sin(heading)
+    v_ned = (x[S.U] * ch - x[S.V] * sh + x[S.CURRENT_N], x[S.U] * sh + x[S.V] * ch + x[S.CURRENT_E], 0.0)
+    truth = replace(STILL, heading_rad=heading, velocity_ned_mps=v_ned, rate_body_rad_s=(0.02, 0.0, r),
+                    wind_speed_mps=9.0, wind_from_rad=math.radians(250.0))
+    out = read(params, truth)
+    north, east = wind_input.true_wind(params, out.speed_mps, out.angle_rad, x, np.zeros(N_STATES), 0.0, 0.0, 0.02)
+    assert (north, east) == pytest.approx(tuple(-9.0 * np.array([math.cos(math.radians(250.0)),
+                                                                 math.sin(math.radians(250.0))])), abs=1e-9)
+
+
+def test_true_wind_reconstruction_undoes_the_sensor_lag_in_a_turn():
+    """Turning at 3 deg/s with a 2 s sensor lag the raw reading is ~6 deg behind; the lag correction takes the
+    reconstructed true wind direction back to within 0.5 deg (steady turn, simulated at 0.1 s)."""
+    params = replace(PERFECT, lever_arm_m=(0.0, 0.0, 0.0), smoothing_tau_s=2.0)
+    r, u = math.radians(3.0), 4.0
+    sim = AnemometerSimulator(params, np.random.default_rng(1))
+    for k in range(400):
+        heading = r * 0.1 * k
+        truth = replace(STILL, t_s=0.1 * k, heading_rad=heading, rate_body_rad_s=(0.0, 0.0, r),
+                        velocity_ned_mps=(u * math.cos(heading), u * math.sin(heading), 0.0), wind_speed_mps=10.0,
+                        wind_from_rad=0.0)
+        out = sim.sample(truth)
+    x = filter_state(heading=wrap(heading), u=u, v=0.0, r=r, current=(0.0, 0.0))
+    rates = np.zeros(N_STATES)
+    rates[S.HEADING] = r
+    for tau, limit in ((0.0, 3.0), (2.0, 0.5)):
+        north, east = wind_input.true_wind(replace(params, smoothing_tau_s=tau), out.speed_mps, out.angle_rad, x,
+                                           rates, 0.0, 0.0, 0.0)
+        error = math.degrees(abs(math.remainder(math.atan2(-east, -north), 2 * math.pi)))
+        assert (error > limit) if tau == 0.0 else (error < limit)
+
+
+def wrap(a):
+    return math.remainder(a, 2 * math.pi)
+
+
+def test_wind_load_is_the_simulators_blendermann_load():
+    """The process model's load of a held wind is wind_force(*relative_wind(...)) at the state's ground velocity."""
+    suite = load_sensor_suite("full")
+    from navfilter.config import load_ship
+
+    ship = load_ship("mariner")
+    x = filter_state()
+    inputs = Inputs(wind_n_mps=4.0, wind_e_mps=-6.0, wind_active=True)
+    tau, _ = wind_input.wind_load(ship, x.tolist(), inputs)
+    ch, sh = math.cos(x[S.HEADING]), math.sin(x[S.HEADING])
+    u_g = x[S.U] + x[S.CURRENT_N] * ch + x[S.CURRENT_E] * sh
+    v_g = x[S.V] - x[S.CURRENT_N] * sh + x[S.CURRENT_E] * ch
+    speed, from_rad = math.hypot(4.0, -6.0), math.atan2(6.0, -4.0)
+    expected = wind_force(*relative_wind(u_g, v_g, x[S.HEADING], speed, from_rad), ship.windage)
+    assert np.allclose(tau, expected, rtol=1e-12, atol=1e-9)
+    assert suite.anemometer is not None
+
+
+# ------------------------------------------------------------------------------------------- the navigator
+def started_navigator(ship):
+    """A navigator initialised from one GPS fix and heading at t = 0, inputs held (model-based from t = 0)."""
+    nav = Navigator(ship, load_sensor_suite("full"), DATUM)
+    for kind, source, values in (
+            (Kind.RUDDER, "AG01", {"rudder_rad": 0.0}), (Kind.SHAFT, "ER01", {"rps": 5.0, "pitch_percent": 80.0}),
+            (Kind.TORQUE, "ER01", {"torque_nm": 20000.0}),
+            (Kind.POSITION, "GP01", {"lat_rad": DATUM.lat_rad, "lon_rad": DATUM.lon_rad}),
+            (Kind.HEADING, "HE01", {"heading_rad": 0.0})):
+        nav.push(Measurement(kind, source, 0.0, 0.0, values))
+    nav.advance(0.0)
+    return nav
+
+
+def wind(t, speed=8.0, angle=0.5, source="WI01", **extra):
+    return Measurement(Kind.WIND, source, t, t, {"angle_rad": angle, "speed_mps": speed, "true_wind": 0.0} | extra)
+
+
+def test_bad_wind_readings_are_rejected_and_counted(ships):
+    nav = started_navigator(ships["zeefakkel"])
+    nav.push(wind(0.5))
+    nav.advance(0.5)
+    assert nav.inputs.wind_active
+    held = (nav.inputs.wind_n_mps, nav.inputs.wind_e_mps)
+    nav.push(wind(1.0, speed=70.0))  # absurd (> 60 m/s)
+    nav.push(wind(1.5, angle=7.0))  # angle out of range
+    nav.push(wind(2.0, speed=math.nan))
+    nav.push(wind(2.5, speed=math.inf))
+    nav.push(wind(3.0, speed=30.0, angle=2.5))  # plausible alone, 20+ m/s off the held wind: gated
+    nav.advance(3.0)
+    h = nav.health.sources["WI01:wind"]
+    assert h.rejections == {"out_of_range": 2, "non_finite": 2, "gate": 1}
+    assert h.accepted == 1 and h.consecutive_rejections == 5 and h.status is Status.SUSPECT
+    assert (nav.inputs.wind_n_mps, nav.inputs.wind_e_mps) == held
+    for k in range(6):  # good readings again: the stream recovers
+        nav.push(wind(3.5 + 0.5 * k))
+    nav.advance(7.0)
+    assert h.status is Status.OK and h.consecutive_rejections == 0
+
+
+def test_true_wind_readings_and_a_second_anemometer_are_not_used(ships):
+    nav = started_navigator(ships["zeefakkel"])
+    nav.push(wind(0.5, true_wind=1.0))
+    nav.push(wind(0.6, source="WI02"))
+    nav.advance(1.0)
+    assert not nav.inputs.wind_active
+    assert nav.health.sources["WI02:wind"].rejections == {"not_selected": 1}
+
+
+def test_a_lasting_wind_change_is_believed_after_the_lockout(ships):
+    nav = started_navigator(ships["zeefakkel"])
+    nav.push(wind(0.5))
+    nav.advance(0.5)
+    limit = nav.options.wind.lockout_after
+    events = []
+    for k in range(limit):
+        nav.push(wind(1.0 + 0.5 * k, speed=35.0, angle=-2.0))
+        events += nav.advance(1.0 + 0.5 * k)
+    assert nav.health.sources["WI01:wind"].rejections == {"gate": limit - 1}
+    assert any(o.kind == "event" and o.values["event"] == "wind_reset" for o in events)
+    assert math.hypot(nav.inputs.wind_n_mps, nav.inputs.wind_e_mps) > 25.0
+
+
+def test_stale_wind_moves_its_load_into_the_force_states(ships):
+    """When the anemometer stops, after max_age_s the wind load leaves the model and the force states take it
+    (the acceleration does not jump) and their process noise is that of a ship without an anemometer."""
+    ship = ships["zeefakkel"]
+    nav = started_navigator(ship)
+    for k in range(10):
+        nav.push(wind(0.5 + k, speed=15.0, angle=0.6))
+        nav.advance(0.5 + k)
+    assert nav.inputs.wind_active
+    qc_wind = nav.process.spectral_densities(True, nav.inputs)[S.FORCE_U, S.FORCE_U]
+    force_before = nav.x[[S.FORCE_U, S.FORCE_V, S.FORCE_R]].copy()
+    load = np.array(wind_input.wind_acceleration(ship, nav.x.tolist(), nav.inputs))
+    assert np.max(np.abs(load / [1e-3, 1e-3, 1e-4])) > 1.0  # a load worth folding
+    events = nav.advance(9.5 + nav.options.wind.max_age_s + 0.2)
+    assert not nav.inputs.wind_active and nav.inputs.wind_folded
+    assert any(o.kind == "event" and o.values["event"] == "wind_input_lost" for o in events)
+    moved = nav.x[[S.FORCE_U, S.FORCE_V, S.FORCE_R]] - force_before
+    # the force states relax with tau 600 s: over the ~10 s the load is moved in once, at the state of that time
+    assert np.allclose(moved, load, rtol=0.1, atol=5e-5)
+    qc = nav.process.spectral_densities(True, nav.inputs)[S.FORCE_U, S.FORCE_U]
+    noise = nav.options.noise
+    assert qc == pytest.approx(2 * noise.force_surge_sigma_mps2**2 / noise.force_tau_s)
+    assert qc_wind == pytest.approx(2 * noise.force_surge_sigma_wind_mps2**2 / noise.force_tau_s)
+    nav.push(wind(25.0, speed=15.0, angle=0.6))  # back: the load is taken out of the force states again
+    nav.advance(25.0)
+    assert nav.inputs.wind_active and not nav.inputs.wind_folded
+    assert np.allclose(nav.x[[S.FORCE_U, S.FORCE_V, S.FORCE_R]] - force_before, 0.0, atol=0.3 * np.abs(load) + 1e-5)
+
+
+def test_without_an_anemometer_in_the_suite_mwv_is_information_only(ships):
+    suite = replace(load_sensor_suite("full"), anemometer=None)
+    nav = Navigator(ships["zeefakkel"], suite, DATUM)
+    nav.push(Measurement(Kind.POSITION, "GP01", 0.0, 0.0, {"lat_rad": DATUM.lat_rad, "lon_rad": DATUM.lon_rad}))
+    nav.push(Measurement(Kind.HEADING, "HE01", 0.0, 0.0, {"heading_rad": 0.0}))
+    nav.push(wind(0.5))
+    outputs = nav.advance(1.0)
+    assert not nav.inputs.wind_active and nav.health.sources["WI01:wind"].accepted == 1
+    assert "wind_speed_mps" not in [o for o in outputs if o.kind == "state"][-1].values

@@ -1,6 +1,7 @@
 """The filter's maths against independent references: filterpy, finite differences, closed forms."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -96,6 +97,24 @@ def test_process_jacobian_matches_finite_differences(ships, rng, model_based):
         _, a = model.derivative(x, inputs, model_based, with_jacobian=True)
         numeric = numeric_jacobian(lambda s: model.derivative(s, inputs, model_based)[0], x)
         assert np.allclose(a, numeric, rtol=1e-5, atol=1e-9)
+
+
+@pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
+def test_process_jacobian_with_the_wind_load_matches_finite_differences(ships, rng, ship_name):
+    """With the anemometer's wind held as an input, A includes d(tau_wind/m)/d(psi, u, v, current) (wind_input)."""
+    model = ProcessModel(ships[ship_name], load_sensor_suite("full"), ProcessNoise(), DATUM.lat_rad)
+    for _ in range(20):
+        wind = rng.uniform(-12, 12, 2)
+        inputs = Inputs(rudder_rad=0.1, rps=1.2, pitch_ratio=0.6, torque_nm=1000.0, roll_lf_rad=0.02,
+                        wind_n_mps=wind[0], wind_e_mps=wind[1], wind_active=True)
+        x = random_filter_state(rng)
+        _, a = model.derivative(x, inputs, True, with_jacobian=True)
+        numeric = numeric_jacobian(lambda s: model.derivative(s, inputs, True)[0], x)
+        assert np.allclose(a, numeric, rtol=1e-5, atol=1e-9)
+        _, calm = model.derivative(x, replace(inputs, wind_active=False), True, with_jacobian=True)
+        wind_terms = (a - calm)[np.ix_([S.U, S.V, S.R], [S.HEADING, S.U, S.V, S.CURRENT_N, S.CURRENT_E])]
+        assert np.max(np.abs(wind_terms)) > 1e-6  # the wind terms are there (and checked above)
+        assert np.array_equal(np.delete(a - calm, [S.U, S.V, S.R], axis=0), np.zeros((N_STATES - 3, N_STATES)))
 
 
 @pytest.mark.parametrize("kind,values", [

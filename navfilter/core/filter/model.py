@@ -93,6 +93,11 @@ class ProcessNoise:
     force_surge_sigma_mps2: float = 0.01  # 10 m/s head wind on a 42 m ship: ~0.005 m/s^2
     force_sway_sigma_mps2: float = 0.01
     force_yaw_sigma_rad_s2: float = 5e-4
+    # with the anemometer's wind load in the model (wind_input) the force states carry only the mean wave drift,
+    # the gusts the held wind misses and the anemometer's errors (README, "anemometer"):
+    force_surge_sigma_wind_mps2: float = 0.01
+    force_sway_sigma_wind_mps2: float = 0.01
+    force_yaw_sigma_wind_rad_s2: float = 5e-4
     wave_yaw_sigma_rad: float = math.radians(0.3)  # nominal; the ROT innovations scale its variance (navigator)
     wave_yaw_period_s: float = 8.0  # w0 = 2 pi / T: a typical encounter period of the wave yaw
     wave_yaw_damping: float = 0.1  # measured: 0.3 makes the yaw too unpredictable for its variance
@@ -100,6 +105,12 @@ class ProcessNoise:
     @property
     def wave_yaw_omega_rad_s(self) -> float:
         return 2.0 * math.pi / self.wave_yaw_period_s
+
+    def force_sigmas(self, wind: bool) -> tuple[float, float, float]:
+        """Stationary sigmas of the surge, sway and yaw force states, with or without the wind load input."""
+        if wind:
+            return self.force_surge_sigma_wind_mps2, self.force_sway_sigma_wind_mps2, self.force_yaw_sigma_wind_rad_s2
+        return self.force_surge_sigma_mps2, self.force_sway_sigma_mps2, self.force_yaw_sigma_rad_s2
 
     def wave_yaw_rate_q(self) -> float:
         """Spectral density of w that gives var(psi_w) = sigma^2: q = 4 zeta w0^3 sigma^2."""
@@ -118,6 +129,12 @@ class Inputs:
     wave_variance_scale: float = 1.0  # adapted wave-yaw variance / the nominal (from the ROT innovations)
     t_rudder_s: float = -math.inf
     t_propulsion_s: float = -math.inf
+    # true wind over ground from the anemometer (wind_input): NED air velocity (toward), m/s, held
+    wind_n_mps: float = 0.0
+    wind_e_mps: float = 0.0
+    t_wind_s: float = -math.inf
+    wind_active: bool = False  # its load is in the model (the navigator switches this)
+    wind_folded: bool = False  # its last load went into the force states when it went stale
 
     def complete(self, ship: ShipParams, t_s: float, max_age_s: float) -> bool:
         fresh = t_s - self.t_rudder_s <= max_age_s and t_s - self.t_propulsion_s <= max_age_s
@@ -137,9 +154,9 @@ class ProcessModel:
         gyro = suite.gyrocompass
         self.loop = gyrocompass.loop_matrix(gyro) if gyro else np.zeros((2, 2))
         self.loop_drive = gyrocompass.loop_drive_gain(gyro) if gyro else 0.0
-        self._qc = {flag: self._spectral_densities(flag) for flag in (True, False)}
+        self._qc = {(flag, wind): self._spectral_densities(flag, wind) for flag in (True, False) for wind in (False, True)}
 
-    def _spectral_densities(self, model_based: bool) -> np.ndarray:
+    def _spectral_densities(self, model_based: bool, wind: bool = False) -> np.ndarray:
         n = self.noise
         q = np.zeros(N_STATES)
         q[[S.NORTH, S.EAST]] = n.position_m2_s
@@ -151,15 +168,16 @@ class ProcessModel:
         q[S.GYRO_BIAS] = n.gyro_bias_rad2_s
         q[[S.LOG_SCALE, S.LOG_OFFSET_U, S.LOG_OFFSET_V]] = n.log_rad2_s
         q[S.RUDDER_OFFSET] = n.rudder_offset_rad2_s
-        q[S.FORCE_U] = 2.0 * n.force_surge_sigma_mps2**2 / n.force_tau_s
-        q[S.FORCE_V] = 2.0 * n.force_sway_sigma_mps2**2 / n.force_tau_s
-        q[S.FORCE_R] = 2.0 * n.force_yaw_sigma_rad_s2**2 / n.force_tau_s
+        sigma_u, sigma_v, sigma_r = n.force_sigmas(wind)
+        q[S.FORCE_U] = 2.0 * sigma_u**2 / n.force_tau_s
+        q[S.FORCE_V] = 2.0 * sigma_v**2 / n.force_tau_s
+        q[S.FORCE_R] = 2.0 * sigma_r**2 / n.force_tau_s
         q[S.WAVE_YAW_RATE] = n.wave_yaw_rate_q()
         return np.diag(q)
 
     def spectral_densities(self, model_based: bool, inputs: Inputs) -> np.ndarray:
-        """Qc with the wave-yaw part scaled by the adapted wave variance."""
-        qc = self._qc[model_based]
+        """Qc with the wave-yaw part scaled by the adapted wave variance (force states: with or without wind)."""
+        qc = self._qc[model_based, inputs.wind_active]
         if inputs.wave_variance_scale == 1.0:
             return qc
         qc = qc.copy()
@@ -188,7 +206,13 @@ class ProcessModel:
             ship_x = (xs[0], xs[1], heading, u, v, r, inputs.roll_lf_rad, 0.0)
             ship_u = self.ship_inputs(xs, inputs)
             current = (current_n, current_e)
-            d_north, d_east, d_heading, du, dv, dr, _, _ = inoue.derivative_terms(self.ship, ship_x, ship_u, current)
+            if inputs.wind_active:  # the anemometer's wind load as the external load (wind_input)
+                tau, wind_jac = _wind.wind_load(self.ship, xs, inputs, with_jacobian)
+                d_north, d_east, d_heading, du, dv, dr, _, _ = inoue.derivative_terms(self.ship, ship_x, ship_u,
+                                                                                      current, tau)
+            else:
+                d_north, d_east, d_heading, du, dv, dr, _, _ = inoue.derivative_terms(self.ship, ship_x, ship_u,
+                                                                                      current)
             du += xs[S.FORCE_U]
             dv += xs[S.FORCE_V]
             dr += xs[S.FORCE_R]
@@ -219,6 +243,9 @@ class ProcessModel:
             a[:6, :6] = jx[:6, :6]
             a[:6, S.RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
             a[S.U, S.FORCE_U] = a[S.V, S.FORCE_V] = a[S.R, S.FORCE_R] = 1.0
+            if inputs.wind_active:
+                a[S.U:S.R + 1, S.HEADING:S.V + 1] += wind_jac[:, :3]  # columns psi, u, v (wind_input.LOAD_COLUMNS)
+                a[S.U:S.R + 1, S.CURRENT_N:S.CURRENT_E + 1] += wind_jac[:, 3:]
         else:
             a[S.NORTH, S.HEADING] = -u * sh - v * ch
             a[S.NORTH, S.U], a[S.NORTH, S.V] = ch, -sh
@@ -253,3 +280,6 @@ class ProcessModel:
         _, a = self.derivative(x, inputs, model_based, with_jacobian=True)
         f, q = van_loan_discretise(a, self.spectral_densities(model_based, inputs), dt)
         return predict_covariance(p, f, q)
+
+
+from . import wind_input as _wind  # noqa: E402  (it uses S and Inputs, defined above)

@@ -24,11 +24,12 @@ from navfilter.core.measurement import Kind, Measurement
 from navfilter.core.sensors.suite import SensorSuite
 from navfilter.core.ship.params import ShipParams
 
-from . import ekf
+from . import ekf, wind_input
 from .health import HealthMonitor, HealthPolicy, Reason
 from .model import N_STATES, Inputs, ProcessModel, ProcessNoise, S
 from .updates import Attitude, MeasurementModels, NoiseInflation
 from .vru_filter import VruFilter
+from .wind_input import WindInputOptions
 
 CALIBRATION_STATES = (S.CURRENT_N, S.CURRENT_E, S.GPS_BIAS_N, S.GPS_BIAS_E, S.GYRO_BIAS, S.GYRO_LOOP,
                       S.GYRO_LOOP_RATE, S.LOG_SCALE, S.LOG_OFFSET_U, S.LOG_OFFSET_V, S.RUDDER_OFFSET, S.FORCE_U,
@@ -50,12 +51,12 @@ FILTERED_KINDS = (Kind.POSITION, Kind.GROUND_VELOCITY, Kind.HEADING, Kind.RATE_O
 DEVICE_OF_KIND = {
     Kind.POSITION: "gps", Kind.GROUND_VELOCITY: "gps", Kind.POSITION_SIGMA: "gps", Kind.HEADING: "gyrocompass",
     Kind.RATE_OF_TURN: "gyrocompass", Kind.WATER_SPEED: "speed_log", Kind.ATTITUDE: "vru", Kind.RUDDER: "rudder",
-    Kind.SHAFT: "propulsion", Kind.TORQUE: "propulsion", Kind.WIND: "wind",
+    Kind.SHAFT: "propulsion", Kind.TORQUE: "propulsion", Kind.WIND: "anemometer",
 }
 _RANGES = {  # physical sanity limits per value name (SI)
     "lat_rad": math.pi / 2, "lon_rad": math.pi, "sog_mps": 50.0, "cog_rad": 2 * math.pi, "heading_rad": 2 * math.pi,
     "rate_rad_s": 0.5, "long_mps": 30.0, "trans_mps": 15.0, "roll_rad": 1.2, "pitch_rad": 0.8, "heave_m": 30.0,
-    "rudder_rad": 1.2, "rps": 50.0, "pitch_percent": 150.0, "torque_nm": 1e8,
+    "rudder_rad": 1.2, "rps": 50.0, "pitch_percent": 150.0, "torque_nm": 1e8, "speed_mps": 60.0, "angle_rad": math.pi,
 }
 
 
@@ -74,6 +75,7 @@ class FilterOptions:
     health: HealthPolicy = HealthPolicy()
     noise: ProcessNoise = ProcessNoise()
     inflation: NoiseInflation = NoiseInflation()
+    wind: WindInputOptions = WindInputOptions()  # the anemometer as a known wind-load input (with [anemometer])
     initial_sigma: dict = field(default_factory=lambda: {
         "position_m": 100.0, "heading_rad": math.radians(30.0), "velocity_mps": 2.0, "rate_rad_s": 0.02,
         "current_mps": 0.5, "gps_bias_m": 2.0, "gyro_bias_rad": math.radians(0.5), "gyro_loop_rad": math.radians(0.5),
@@ -153,6 +155,7 @@ class Navigator:
         self._ceiling[[S.U, S.V]] = 100.0
         self._ceiling[[S.CURRENT_N, S.CURRENT_E]] = 25.0
         self._ceiling[[S.WAVE_YAW, S.WAVE_YAW_RATE]] = math.radians(20.0) ** 2
+        self._wind_gate = ekf.chi2_gate(2, options.wind.gate_probability) if suite.anemometer else math.inf
 
     # ----------------------------------------------------------------------------- input side
     def push(self, m: Measurement) -> None:
@@ -252,6 +255,8 @@ class Navigator:
             t_s = nearest  # a measurement on the grid (float rounding of UNIX times): no extra sub-step
         while self.t_s < t_s:
             self._apply_pending_inputs()
+            if self.inputs.wind_active and self.t_s - self.inputs.t_wind_s > opts.wind.max_age_s:
+                self._wind_stale(outputs)
             target = min(t_s, self._next_output_s, self.t_s + opts.max_substep_s)
             dt = target - self.t_s
             self._model_based = (opts.model != "kinematic"
@@ -328,6 +333,8 @@ class Navigator:
                 self._try_initialise(m, health, outputs)
             else:
                 self._fuse(m, health, outputs)
+        elif m.kind is Kind.WIND and self.suite.anemometer is not None and not m.values.get("true_wind"):
+            self._wind_reading(m, health, outputs)
         else:
             self.health.accepted(health, m.t_meas_s)  # informational (GST, wind): used for health only
 
@@ -343,6 +350,44 @@ class Navigator:
                 inputs.pitch_ratio = self.ship.propulsion.max_pitch_ratio
         elif m.kind is Kind.TORQUE:
             inputs.torque_nm = v["torque_nm"]
+
+    def _wind_reading(self, m: Measurement, health, outputs) -> None:
+        """A relative wind reading -> the true wind over ground at the state, gated against the held wind and
+        low-passed into it; the first one (or the first after the wind went stale) switches the wind load on."""
+        if self.t_s is None:
+            self.health.rejected(health, Reason.BEFORE_INIT)
+            return
+        opts, inputs, att = self.options.wind, self.inputs, self._attitude()
+        rates, _ = self.process.derivative(self.x, inputs, self._model_based)
+        new = wind_input.reading(self.suite.anemometer, opts, inputs, m.values["speed_mps"], m.values["angle_rad"],
+                                 self.x, rates, att.roll_rad, att.pitch_rad, att.roll_rate_rad_s)
+        if not (math.isfinite(new.north_mps) and math.isfinite(new.east_mps)):
+            self.health.rejected(health, Reason.NUMERICAL)
+            return
+        restart = new.nis > self._wind_gate
+        if restart:  # a wind that stays off the held one for lockout_after readings is believed
+            if health.consecutive_rejections + 1 < opts.lockout_after:
+                self.health.rejected(health, Reason.GATE)
+                return
+            outputs.append(Output("event", m.t_meas_s, {"event": "wind_reset", "stream": f"{m.source}:wind"}))
+        activate = not inputs.wind_active
+        if activate:
+            self._flush_covariance()
+        wind_input.hold(opts, inputs, new, m.t_meas_s, restart)
+        if activate:
+            inputs.wind_active = True
+            if inputs.wind_folded:
+                wind_input.fold(self.ship, self.x, inputs, -1.0)
+                inputs.wind_folded = False
+        self.health.accepted(health, m.t_meas_s)
+
+    def _wind_stale(self, outputs) -> None:
+        """The held wind is older than its max age: its load moves into the force states (wind_input.fold)."""
+        self._flush_covariance()
+        wind_input.fold(self.ship, self.x, self.inputs, 1.0)
+        self.inputs.wind_active, self.inputs.wind_folded = False, True
+        outputs.append(Output("event", self.t_s, {"event": "wind_input_lost",
+                                                  "age_s": self.t_s - self.inputs.t_wind_s}))
 
     def _attitude(self) -> Attitude:
         e = self.vru.estimate
@@ -470,9 +515,8 @@ class Navigator:
         var[[S.LOG_OFFSET_U, S.LOG_OFFSET_V]] = sig["log_offset_mps"] ** 2
         var[S.RUDDER_OFFSET] = sig["rudder_offset_rad"] ** 2
         noise = self.options.noise
-        var[S.FORCE_U] = noise.force_surge_sigma_mps2**2
-        var[S.FORCE_V] = noise.force_sway_sigma_mps2**2
-        var[S.FORCE_R] = noise.force_yaw_sigma_rad_s2**2
+        var[S.FORCE_U], var[S.FORCE_V], var[S.FORCE_R] = (s**2 for s in noise.force_sigmas(self.suite.anemometer
+                                                                                            is not None))
         var[S.WAVE_YAW] = noise.wave_yaw_sigma_rad**2
         var[S.WAVE_YAW_RATE] = (noise.wave_yaw_omega_rad_s * noise.wave_yaw_sigma_rad) ** 2
         self.x, self.p, self.t_s = x, np.diag(var), m.t_meas_s
@@ -523,6 +567,8 @@ class Navigator:
             "gyro_error_rad": float(x[S.GYRO_BIAS] + x[S.GYRO_LOOP]), "log_scale": float(x[S.LOG_SCALE]),
             "log_offset_u_mps": float(x[S.LOG_OFFSET_U]), "rudder_offset_rad": float(x[S.RUDDER_OFFSET]),
         }
+        if self.suite.anemometer is not None:
+            values.update(wind_input.wind_values(self.inputs))
         return Output("state", t, values)
 
     def health_report(self) -> dict:
