@@ -235,6 +235,19 @@ def wind(t, speed=8.0, angle=0.5, source="WI01", **extra):
     return Measurement(Kind.WIND, source, t, t, {"angle_rad": angle, "speed_mps": speed, "true_wind": 0.0} | extra)
 
 
+def test_first_wind_reading_switches_the_load_on_and_narrows_the_force_prior(ships):
+    nav = started_navigator(ships["zeefakkel"])
+    noise = nav.options.noise
+    assert nav.p[S.FORCE_U, S.FORCE_U] == pytest.approx(noise.force_surge_sigma_mps2**2)  # the old prior until then
+    nav.push(wind(0.5))
+    nav.advance(0.5)
+    assert nav.inputs.wind_active
+    for state, sigma in zip((S.FORCE_U, S.FORCE_V, S.FORCE_R), noise.force_sigmas(True)):
+        assert nav.p[state, state] == pytest.approx(min(sigma**2, nav.p[state, state]), rel=1e-9)
+        assert nav.p[state, state] <= sigma**2 * (1 + 1e-9)
+    assert np.min(np.linalg.eigvalsh(nav.p)) > -1e-12
+
+
 def test_bad_wind_readings_are_rejected_and_counted(ships):
     nav = started_navigator(ships["zeefakkel"])
     nav.push(wind(0.5))

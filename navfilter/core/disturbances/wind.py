@@ -261,7 +261,8 @@ def _coefficients_float(gamma: float, params: WindageParams, with_slopes: bool):
     """C_X, C_Y, C_N of :func:`wind_coefficients` at one angle in [-pi, pi], and their slopes d/d gamma
     (zeros unless ``with_slopes``). With g = |gamma|, k = (delta/2)(1 - CD_l/CD_t):
         den' = -2 k sin(4 g),  c_x' = CD_l_AF (sin g den + cos g den') / den^2,
-        c_y_port' = CD_t (cos g den - sin g den') / den^2,  c_n_port' = -0.18 c_y_port + (s_L/L_oa - 0.18 (g - pi/2)) c_y_port',
+        c_y_port' = CD_t (cos g den - sin g den') / den^2,
+        c_n_port' = -0.18 c_y_port + (s_L/L_oa - 0.18 (g - pi/2)) c_y_port',
     and d/d gamma = sign(gamma) d/dg for the even C_X, -d/dg for C_Y = -sign(gamma) c_y_port (odd), same for C_N."""
     cd_t, cd_l_af_bow, cd_l_af_stern, delta = BLENDERMANN_COEFFICIENTS[params.vessel_type]
     g = abs(gamma)

@@ -154,7 +154,8 @@ class ProcessModel:
         gyro = suite.gyrocompass
         self.loop = gyrocompass.loop_matrix(gyro) if gyro else np.zeros((2, 2))
         self.loop_drive = gyrocompass.loop_drive_gain(gyro) if gyro else 0.0
-        self._qc = {(flag, wind): self._spectral_densities(flag, wind) for flag in (True, False) for wind in (False, True)}
+        self._qc = {(flag, wind): self._spectral_densities(flag, wind)
+                    for flag in (True, False) for wind in (False, True)}
 
     def _spectral_densities(self, model_based: bool, wind: bool = False) -> np.ndarray:
         n = self.noise

@@ -379,6 +379,7 @@ class Navigator:
             if inputs.wind_folded:
                 wind_input.fold(self.ship, self.x, inputs, -1.0)
                 inputs.wind_folded = False
+            wind_input.narrow_force_prior(self.p, self.options.noise)
         self.health.accepted(health, m.t_meas_s)
 
     def _wind_stale(self, outputs) -> None:
@@ -515,8 +516,9 @@ class Navigator:
         var[[S.LOG_OFFSET_U, S.LOG_OFFSET_V]] = sig["log_offset_mps"] ** 2
         var[S.RUDDER_OFFSET] = sig["rudder_offset_rad"] ** 2
         noise = self.options.noise
-        var[S.FORCE_U], var[S.FORCE_V], var[S.FORCE_R] = (s**2 for s in noise.force_sigmas(self.suite.anemometer
-                                                                                            is not None))
+        var[S.FORCE_U] = noise.force_surge_sigma_mps2**2
+        var[S.FORCE_V] = noise.force_sway_sigma_mps2**2
+        var[S.FORCE_R] = noise.force_yaw_sigma_rad_s2**2
         var[S.WAVE_YAW] = noise.wave_yaw_sigma_rad**2
         var[S.WAVE_YAW_RATE] = (noise.wave_yaw_omega_rad_s * noise.wave_yaw_sigma_rad) ** 2
         self.x, self.p, self.t_s = x, np.diag(var), m.t_meas_s

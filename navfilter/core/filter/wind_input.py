@@ -35,7 +35,9 @@ The wind is an input only while it is fresh (``max_age_s``). When it goes stale 
 timed out or gated out), the navigator adds the last wind load to the force states (``fold``) and
 returns to the force-state noise of a ship without an anemometer, so the model's acceleration is
 continuous and the force states take the wind over; when the wind comes back the same load is
-taken out of them again.
+taken out of them again. Each time the wind input starts, the force states' variance is brought down to
+their stationary variance with the wind input (:func:`narrow_force_prior`): the filter starts with the
+prior of a ship without an anemometer and keeps it until the first reading.
 """
 
 from __future__ import annotations
@@ -155,6 +157,18 @@ def fold(ship: ShipParams, x: np.ndarray, inputs: Inputs, sign: float) -> None:
     force states, so the model's acceleration does not jump (module docstring)."""
     for state, acc in zip((S.FORCE_U, S.FORCE_V, S.FORCE_R), wind_acceleration(ship, x.tolist(), inputs)):
         x[state] += sign * acc
+
+
+def narrow_force_prior(p: np.ndarray, noise) -> None:
+    """When the wind load enters the model the force states no longer stand for it: their variance is brought
+    down to the stationary variance with the wind input (rows and columns scaled, so P stays positive
+    semi-definite; a smaller variance is kept)."""
+    for state, sigma in zip((S.FORCE_U, S.FORCE_V, S.FORCE_R), noise.force_sigmas(True)):
+        variance = p[state, state]
+        if variance > sigma * sigma:
+            k = sigma / math.sqrt(variance)
+            p[state, :] *= k
+            p[:, state] *= k
 
 
 def wind_values(inputs: Inputs) -> dict:

@@ -93,7 +93,8 @@ class AnemometerSimulator:
     def air_velocity_at_sensor(self, truth: TruthSample) -> np.ndarray:
         """(a_x, a_y): the apparent air velocity in the sensor's plane (module docstring), before the errors."""
         rot = body_to_ned(truth.roll_rad, truth.pitch_rad, truth.heading_rad)
-        sensor = np.asarray(truth.velocity_ned_mps, float) + rot @ lever_arm_velocity_body(truth, self.params.lever_arm_m)
+        lever = lever_arm_velocity_body(truth, self.params.lever_arm_m)
+        sensor = np.asarray(truth.velocity_ned_mps, float) + rot @ lever
         air = true_wind_ned(truth.wind_speed_mps, truth.wind_from_rad) - sensor
         return (rot.T @ air)[:2]
 
