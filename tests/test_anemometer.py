@@ -331,3 +331,46 @@ def test_without_an_anemometer_in_the_suite_mwv_is_information_only(ships):
     outputs = nav.advance(1.0)
     assert not nav.inputs.wind_active and nav.health.sources["WI01:wind"].accepted == 1
     assert "wind_speed_mps" not in [o for o in outputs if o.kind == "state"][-1].values
+
+
+def test_wind_load_error_of_the_simulated_anemometer_fits_the_force_sigmas(ships):
+    """The bundled zig-zag (sea state 3, 8 m/s wind with gusts, full suite): the held true wind against the truth,
+    and the wind load it gives at the true state against the true load — the part of the unmodelled force the
+    force states must carry besides the wave drift (ProcessNoise.force_*_wind: README, "anemometer")."""
+    from pathlib import Path
+
+    from navfilter.adapters.mcap.trial_log import read_truth
+    from navfilter.adapters.replay import run_replay
+    from navfilter.core.filter.navigator import FilterOptions
+
+    ship = ships["zeefakkel"]
+    path = Path(__file__).resolve().parent.parent / "replay" / "zeefakkel-zigzag10.mcap"
+    outputs, nav, _ = run_replay(path, ship, load_sensor_suite("full"), FilterOptions())
+    states = [o for o in outputs if o.kind == "state" and o.values["wind_input"] == 1.0]
+    truth = read_truth(path)
+    t = np.array([s.t_s for s in states])
+    keep = t - truth["t"][0] > 60.0
+    at = {k: np.interp(t, truth["t"], truth[k]) for k in ("u_mps", "v_mps", "current_n_mps", "current_e_mps",
+                                                          "wind_speed_mps")}
+    heading = np.interp(t, truth["t"], np.unwrap(truth["lf_heading_rad"]))
+    wind_from = np.interp(t, truth["t"], np.unwrap(truth["wind_from_rad"]))
+    masses = np.array([ship.hull.surge_mass_kg, ship.hull.sway_mass_kg, ship.hull.yaw_inertia_kg_m2])
+    errors, speed_errors, angle_errors = [], [], []
+    for i in np.flatnonzero(keep)[::5]:
+        ch, sh = math.cos(heading[i]), math.sin(heading[i])
+        u_g = at["u_mps"][i] + at["current_n_mps"][i] * ch + at["current_e_mps"][i] * sh
+        v_g = at["v_mps"][i] - at["current_n_mps"][i] * sh + at["current_e_mps"][i] * ch
+        held = states[i].values
+        loads = [wind_force(*relative_wind(u_g, v_g, heading[i], speed, frm), ship.windage) / masses
+                 for speed, frm in ((held["wind_speed_mps"], held["wind_from_rad"]),
+                                    (at["wind_speed_mps"][i], wind_from[i]))]
+        errors.append(loads[0] - loads[1])
+        speed_errors.append(held["wind_speed_mps"] - at["wind_speed_mps"][i])
+        angle_errors.append(math.remainder(held["wind_from_rad"] - wind_from[i], 2 * math.pi))
+    assert len(errors) > 30
+    rms = np.sqrt(np.mean(np.square(errors), axis=0))
+    noise = FilterOptions().noise
+    assert np.all(rms < 0.5 * np.array(noise.force_sigmas(True))), rms
+    assert np.sqrt(np.mean(np.square(speed_errors))) < 0.8  # m/s, of an 8 m/s wind with 0.8 m/s gusts
+    assert math.degrees(np.sqrt(np.mean(np.square(angle_errors)))) < 6.0  # the vane's 2 deg offset and noise
+    assert nav.health.sources["WI01:wind"].rejections.get("gate", 0) == 0

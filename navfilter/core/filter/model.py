@@ -93,11 +93,16 @@ class ProcessNoise:
     force_surge_sigma_mps2: float = 0.01  # 10 m/s head wind on a 42 m ship: ~0.005 m/s^2
     force_sway_sigma_mps2: float = 0.01
     force_yaw_sigma_rad_s2: float = 5e-4
-    # with the anemometer's wind load in the model (wind_input) the force states carry only the mean wave drift,
-    # the gusts the held wind misses and the anemometer's errors (README, "anemometer"):
-    force_surge_sigma_wind_mps2: float = 0.01
-    force_sway_sigma_wind_mps2: float = 0.01
-    force_yaw_sigma_wind_rad_s2: float = 5e-4
+    # with the anemometer's wind load in the model (wind_input) the force states carry only the mean wave drift
+    # (simulator, sea state 3 / 4: surge 1.2e-4 / 2.7e-4 m/s^2 in head or following seas, sway 1.1e-3 / 2.5e-3 m/s^2
+    # in beam seas, yaw 1.5e-5 / 3.5e-5 rad/s^2, Zeefakkel; the Mariner's are smaller) and the error of the wind
+    # load from the anemometer (3 % scale, 2 deg offset and noise, 5 s hold, gusts: measured rms 1.4e-4, 7.6e-4
+    # and 4e-5 in a beam wind, ~3e-4 m/s^2 in surge in a 10 m/s head wind). In quadrature that is 1.8e-4 / 4e-4
+    # (surge), 1.3e-3 / 2.6e-3 (sway, beam seas) and 4e-5 / 5e-5 (yaw) at sea state 3 / 4 (README, "anemometer");
+    # above sea state 4 the drift outgrows these sigmas (it goes with Hs^2).
+    force_surge_sigma_wind_mps2: float = 5e-4
+    force_sway_sigma_wind_mps2: float = 2e-3
+    force_yaw_sigma_wind_rad_s2: float = 1e-4
     wave_yaw_sigma_rad: float = math.radians(0.3)  # nominal; the ROT innovations scale its variance (navigator)
     wave_yaw_period_s: float = 8.0  # w0 = 2 pi / T: a typical encounter period of the wave yaw
     wave_yaw_damping: float = 0.1  # measured: 0.3 makes the yaw too unpredictable for its variance

@@ -58,9 +58,10 @@ class NoiseInflation:
     # the follow-up lag of the low-frequency yaw acceleration (tau r', up to 0.1 deg/s in a zig-zag), vibration
     water_speed_m2_s2: float = 0.01  # measured on the simulator at sea state 3: the log's own residual is 0.043 m/s
     # (R ≈ 0.0019, NIS 0.72 with 0.0025); kept at 0.01 because a log trusted that much amplifies the model-based
-    # filter's straight-line drift of u, current and log scale (turning-circle outage errors x2, README). Also with
-    # the anemometer's wind load in the model: a nominal of 0.001 (NIS 1.03) or 0.00025 (1.26) puts every NEES and
-    # NIS in its band but raises the GPS-only 300 s outage median from 0.30 to ~0.97 (README, "anemometer")
+    # filter's straight-line drift of u, current and log scale (turning-circle outage errors x2, README). Still so
+    # with the anemometer's wind load in the model: a calm-sea nominal of 0.00025 (NIS 1.26) puts every NEES and NIS
+    # in its band but raises the GPS-only 300 s outage median from 0.30 to 0.97 (0.001: NIS 1.03, NEES velocity
+    # 1.03, GPS 300 s as bad) (README, "anemometer")
 
 
 class MeasurementModels:
