@@ -342,7 +342,7 @@ def tag_time_run(tmp_path_factory):
 def test_live_estimates_equal_replay_exactly_with_tag_times(tag_time_run):
     states = [json.loads(p) for _, p in tag_time_run["listener"].states]
     reference = replay_states(ZIGZAG_NMEA, tag_time_run["options"])
-    assert tag_time_run["played"]["published"] == 8703
+    assert tag_time_run["played"]["published"] == 8975  # 8703 lines + 272 MWV of the anemometer
     assert len(states) == len(reference) == 2719
     assert [{k: s[k] for k in r} for s, r in zip(states, reference)] == reference  # bit for bit, in order
     schema = load_schema("navfilter.State")
