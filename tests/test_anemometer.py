@@ -309,6 +309,8 @@ def test_stale_wind_moves_its_load_into_the_force_states(ships):
     events = nav.advance(9.5 + nav.options.wind.max_age_s + 0.2)
     assert not nav.inputs.wind_active and nav.inputs.wind_folded
     assert any(o.kind == "event" and o.values["event"] == "wind_input_lost" for o in events)
+    assert nav.health.sources["WI01:wind"].status is Status.TIMED_OUT
+    assert [o for o in events if o.kind == "state"][-1].values["wind_input"] == 0.0
     moved = nav.x[[S.FORCE_U, S.FORCE_V, S.FORCE_R]] - force_before
     # the force states relax with tau 600 s: over the ~10 s the load is moved in once, at the state of that time
     assert np.allclose(moved, load, rtol=0.1, atol=5e-5)
