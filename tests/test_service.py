@@ -447,8 +447,9 @@ def test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_
     assert len(recorded) == sum(len(sentences) for offset, source, sentences in live_bursts(end_s)
                                 if not (source == "GP01" and kill_s <= offset < restore_s))
     fixes = [m.data["t_meas"] for m in recorded if m.topic == "/nmea/GP01" and "GGA" in m.data["line"]]
-    last_fix = max(t for t in fixes if t - fixes[0] < kill_s)
-    first_back = min(t for t in fixes if t - fixes[0] >= restore_s)
+    # the fixes were sent at whole-second offsets; their wall-clock TAG times jitter by milliseconds
+    last_fix = max(t for t in fixes if round(t - fixes[0]) < kill_s)
+    first_back = min(t for t in fixes if round(t - fixes[0]) >= restore_s)
     mode = {s["t"]: s["mode"] for s in states}
     assert {m for t, m in mode.items() if t0 + 1.0 < t < last_fix + timeout_s - 0.15} == {"full"}
     assert {m for t, m in mode.items() if last_fix + timeout_s + 0.15 < t < first_back} == {"dead_reckoning"}
