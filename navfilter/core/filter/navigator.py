@@ -343,9 +343,7 @@ class Navigator:
         if m.kind in _FILTERED and self.t_s is not None:
             self._predict_to(m.t_meas_s, outputs)
             self._flush_covariance()
-        if False:
-            pass
-        elif m.kind is Kind.ATTITUDE:
+        if m.kind is Kind.ATTITUDE:
             self.vru.update(m.t_meas_s, m.values.get("roll_rad", 0.0), m.values.get("pitch_rad", 0.0),
                             m.values.get("heave_m"))
             self.inputs.roll_lf_rad = self.vru.estimate.roll_lf_rad
