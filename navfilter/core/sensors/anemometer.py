@@ -33,7 +33,7 @@ import numpy as np
 
 from navfilter.core.angles import wrap_pi
 
-from .common import TruthSample, body_to_ned, first_order_lag, lever_arm_velocity_body
+from .common import LaggedVector, TruthSample, body_to_ned, lever_arm_velocity_body
 
 
 @dataclass(frozen=True)
@@ -87,8 +87,7 @@ class AnemometerSimulator:
     def __init__(self, params: AnemometerParams, rng: np.random.Generator):
         self.params = params
         self._rng = rng
-        self._last_t: float | None = None
-        self._lagged = np.zeros(2)
+        self._lag = LaggedVector(params.smoothing_tau_s)
 
     def air_velocity_at_sensor(self, truth: TruthSample) -> np.ndarray:
         """(a_x, a_y): the apparent air velocity in the sensor's plane (module docstring), before the errors."""
@@ -101,14 +100,8 @@ class AnemometerSimulator:
     def sample(self, truth: TruthSample) -> AnemometerOutput:
         p, rng = self.params, self._rng
         target = self.air_velocity_at_sensor(truth)
-        if self._last_t is None:
-            self._lagged = target.copy()
-        else:
-            dt = truth.t_s - self._last_t
-            self._lagged = np.array([first_order_lag(self._lagged[i], target[i], dt, p.smoothing_tau_s)
-                                     for i in range(2)])
-        self._last_t = truth.t_s
-        speed, angle = apparent_wind(float(self._lagged[0]), float(self._lagged[1]))
+        lagged = self._lag.step(truth.t_s, target)
+        speed, angle = apparent_wind(float(lagged[0]), float(lagged[1]))
         speed *= (1.0 + p.speed_scale) * (1.0 + p.flow_distortion * math.cos(angle))
         speed += math.hypot(p.speed_sigma_mps, p.speed_sigma_fraction * speed) * rng.standard_normal()
         angle = wrap_pi(angle + p.angle_offset_rad + p.angle_sigma_rad * rng.standard_normal())

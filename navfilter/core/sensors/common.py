@@ -75,6 +75,26 @@ def first_order_lag(previous: float, target: float, dt_s: float, time_constant_s
     return previous + (target - previous) * (1.0 - math.exp(-dt_s / time_constant_s))
 
 
+class LaggedVector:
+    """A vector signal through the first-order lag of :func:`first_order_lag`, component by component;
+    the first sample passes unlagged (a device switched on long ago has settled)."""
+
+    def __init__(self, time_constant_s: float):
+        self.time_constant_s = time_constant_s
+        self._t_s: float | None = None
+        self.value: np.ndarray | None = None
+
+    def step(self, t_s: float, target: np.ndarray) -> np.ndarray:
+        if self._t_s is None:
+            self.value = np.array(target, dtype=float)
+        else:
+            dt = t_s - self._t_s
+            self.value = np.array([first_order_lag(self.value[i], target[i], dt, self.time_constant_s)
+                                   for i in range(len(target))])
+        self._t_s = t_s
+        return self.value
+
+
 def quantise(value: float, step: float) -> float:
     """Round to the device's output resolution (step <= 0: no quantisation)."""
     return round(value / step) * step if step > 0.0 else value

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .common import TruthSample, first_order_lag, lever_arm_velocity_body
+from .common import LaggedVector, TruthSample, lever_arm_velocity_body
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,7 @@ class SpeedLogSimulator:
     def __init__(self, params: SpeedLogParams, rng: np.random.Generator):
         self.params = params
         self._rng = rng
-        self._last_t: float | None = None
-        self._lagged = np.zeros(2)
+        self._lag = LaggedVector(params.smoothing_tau_s)
 
     def sensor_water_velocity(self, truth: TruthSample) -> np.ndarray:
         """[u_s, v_s]: the water velocity past the sensor, in body axes (before the device's errors)."""
@@ -60,13 +59,7 @@ class SpeedLogSimulator:
     def sample(self, truth: TruthSample) -> SpeedLogOutput:
         p, rng = self.params, self._rng
         target = (1.0 + p.scale_factor) * self.sensor_water_velocity(truth) + np.asarray(p.offset_mps)
-        if self._last_t is None:
-            self._lagged = target.copy()
-        else:
-            dt = truth.t_s - self._last_t
-            self._lagged = np.array([first_order_lag(self._lagged[i], target[i], dt, p.smoothing_tau_s)
-                                     for i in range(2)])
-        self._last_t = truth.t_s
-        noisy = self._lagged + p.white_sigma_mps * rng.standard_normal(2)
+        lagged = self._lag.step(truth.t_s, target)
+        noisy = lagged + p.white_sigma_mps * rng.standard_normal(2)
         transverse = float(noisy[1]) if p.kind == "VBW" else None
         return SpeedLogOutput(truth.t_s, float(noisy[0]), transverse)
