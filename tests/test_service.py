@@ -207,6 +207,38 @@ def test_multi_sentence_samples_give_the_same_outputs_as_one_line_each():
     assert outputs == reference
 
 
+
+def test_a_line_ahead_of_its_horizon_releases_the_states_before_its_sentence_is_decoded(monkeypatch):
+    """The states a line's horizon completes are emitted before its sentence is decoded (daemon latency), and
+    the estimates are those of the stream that decodes first: the line's own measurements are not fused by the
+    early move."""
+    ship, suite = load_ship("zeefakkel"), load_sensor_suite("full")
+    late = make_stream(ship, suite)  # the order before: decode, push, then move the horizon
+    monkeypatch.setattr(late, "_advance_ahead", lambda *args: None)
+    made = []  # states as the navigator makes them (its on_state hook)
+    early = make_stream(ship, suite, on_state=made.append)
+    decode_line, made_at_decoding = early._decode_line, []
+
+    def watched(line):
+        parsed = decode_line(line)
+        return type(parsed)(parsed.tag_source, parsed.tag_time_s,
+                            lambda: (made_at_decoding.append(len(made)), parsed.sentence())[1])
+
+    early._decode_line = watched
+    states = {"late": [], "early": []}
+    triggering = 0
+    for channel, source, line, t_arrival in raw_samples(ZIGZAG):
+        states["late"] += [o for o in late.feed(channel, source, line, t_arrival).outputs if o.kind == "state"]
+        before, running = len(made), early.navigator is not None  # (the first state comes at initialisation)
+        states["early"] += [o for o in early.feed(channel, source, line, t_arrival).outputs if o.kind == "state"]
+        if running and len(made) > before:
+            triggering += 1
+            assert made_at_decoding[-1] == len(made)  # every state this line completed was out before decoding
+    assert len(states["early"]) == len(states["late"]) > 1000 and triggering > 1000
+    numbers = [k for k, v in states["late"][0].values.items() if isinstance(v, float)]
+    for a, b in zip(states["early"], states["late"]):
+        assert a.t_s == b.t_s and [a.values[k] for k in numbers] == [b.values[k] for k in numbers]
+
 # ---------------------------------------------------------------- config and NMEA output (no zenoh)
 
 @pytest.mark.parametrize("toml, message", [

@@ -218,7 +218,7 @@ def _decode_only_s(samples) -> tuple[float, float]:
                 continue
             for line in payload.splitlines():
                 if line.strip():
-                    nmea_line(line).to_measurements(source, t_arrival_s, t_arrival_s)
+                    nmea_line(line).sentence().to_measurements(source, t_arrival_s, t_arrival_s)
         except Rejected:
             pass
     return time.perf_counter() - wall, time.process_time() - cpu

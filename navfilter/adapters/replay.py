@@ -24,7 +24,7 @@ from navfilter.adapters.nmea0183 import decode
 from navfilter.adapters.nmea0183.to_measurement import to_measurements
 from navfilter.adapters.zenoh.keys import decode_json_measurement
 from navfilter.core.filter.navigator import DEVICE_OF_KIND, FilterOptions, Navigator, Output
-from navfilter.core.filter.stream import JSON, NMEA, LiveStream, ParsedLine, Rejected, StreamCounts
+from navfilter.core.filter.stream import JSON, NMEA, LiveStream, ParsedLine, ParsedSentence, Rejected, StreamCounts
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Measurement
 
@@ -66,12 +66,21 @@ ReplayCounts = StreamCounts
 
 
 def nmea_line(line: str) -> ParsedLine:
-    """NMEA 0183 line (TAG block optional) for the shared stream: ``decode.parse_line``, rejections by Reason."""
+    """NMEA 0183 line (TAG block optional) for the shared stream: ``decode.split_tag`` now, the sentence
+    (``decode.parse_tagged``) when the stream asks for it; rejections by Reason."""
     try:
-        tagged, reading = decode.parse_line(line)
+        tagged = decode.split_tag(line)
     except decode.NmeaError as exc:
         raise Rejected(exc.reason.value, str(exc)) from None
-    return ParsedLine(tagged.source, tagged.t_meas_s, reading.talker, reading.kind, partial(to_measurements, reading))
+    return ParsedLine(tagged.source, tagged.t_meas_s, partial(_nmea_sentence, tagged))
+
+
+def _nmea_sentence(tagged: decode.TaggedLine) -> ParsedSentence:
+    try:
+        reading = decode.parse_tagged(tagged)
+    except decode.NmeaError as exc:
+        raise Rejected(exc.reason.value, str(exc)) from None
+    return ParsedSentence(reading.talker, reading.kind, partial(to_measurements, reading))
 
 
 def json_measurement(payload: bytes | str, source: str, t_default_s: float) -> Measurement:

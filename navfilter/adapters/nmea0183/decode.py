@@ -209,9 +209,14 @@ def parse_tss1(text: str) -> Reading:
 
 def parse_line(line: str) -> tuple[TaggedLine, Reading]:
     """One log line: optional TAG block (split_tag), then a TSS1 record (leading ``:``) or a sentence."""
-    tagged = split_tag(line)  # its sentence is cleaned text: parsed without a second _clean
-    reading = parse_tss1(tagged.sentence) if tagged.sentence.startswith(":") else _sentence(tagged.sentence)
-    return tagged, reading
+    tagged = split_tag(line)
+    return tagged, parse_tagged(tagged)
+
+
+def parse_tagged(tagged: TaggedLine) -> Reading:
+    """The sentence behind a split TAG block: a TSS1 record (leading ``:``) or an NMEA sentence."""
+    sentence = tagged.sentence  # cleaned text: parsed without a second _clean
+    return parse_tss1(sentence) if sentence.startswith(":") else _sentence(sentence)
 
 
 class _Fields:

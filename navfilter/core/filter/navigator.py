@@ -298,13 +298,13 @@ class Navigator:
             if self._cov_dt >= opts.max_cov_step_s:
                 self._flush_covariance()
             if self.t_s >= self._next_output_s:
-                self._snapshot()
-                if self.t_s > self._emitted_until:
+                if self.t_s > self._emitted_until:  # published before the snapshot is copied (latency)
                     state = self._state_output()
                     outputs.append(state)
                     self._emitted_until = self.t_s
                     if self.on_state is not None:
                         self.on_state(state)
+                self._snapshot()
                 self._next_output_s = (round(self._next_output_s / period) + 1) * period
 
     def _model_plausible(self) -> bool:

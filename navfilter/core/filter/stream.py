@@ -13,6 +13,13 @@ the log topic), else the talker. After every measurement is pushed, the fusion h
 then fuses in measurement-time order and emits states on its own output grid, so the same
 samples in the same order give the same outputs whoever feeds them.
 
+A line measured after the horizon it brings (the usual case: the fusion delay holds every new
+measurement back) moves the horizon as soon as its time is known, before its sentence is decoded:
+its own measurements are not fused by that move, so the fused result is the same, and the states
+the move completes go out without waiting for the decoding (the daemon's latency). The line's
+time comes from its TAG block, which has its own checksum; the line moves the horizon even if its
+sentence is then rejected or carries no measurement, as the clock it is.
+
 Until a datum is known (none given), measurements are held back and the datum is put at the
 first position; they are then pushed in their order as if they had just come.
 """
@@ -44,14 +51,22 @@ class Rejected(ValueError):
 
 
 @dataclass(frozen=True)
-class ParsedLine:
-    """What a line decoder found in one line; ``to_measurements(source, t_meas_s, t_arrival_s)``."""
+class ParsedSentence:
+    """A decoded sentence; ``to_measurements(source, t_meas_s, t_arrival_s)``."""
 
-    tag_source: str | None
-    tag_time_s: float | None
     talker: str
     sentence_kind: str
     to_measurements: Callable[[str, float, float], list[Measurement]]
+
+
+@dataclass(frozen=True)
+class ParsedLine:
+    """A line's checked TAG block (source and time, None without one); ``sentence()`` decodes the rest
+    (raises Rejected), so the stream can use the line's time before it pays for the sentence."""
+
+    tag_source: str | None
+    tag_time_s: float | None
+    sentence: Callable[[], ParsedSentence]
 
 
 LineDecoder = Callable[[str], ParsedLine]
@@ -153,14 +168,16 @@ class LiveStream:
         self.counts.lines += 1
         try:
             parsed = self._decode_line(line)
+            self._advance_ahead(parsed.tag_time_s, t_arrival_s, fed)
+            sentence = parsed.sentence()
             t_meas_s = self._time_of(parsed.tag_time_s, t_arrival_s)
         except Rejected as rejected:
             self._reject(rejected, fed)
             return
-        found = parsed.to_measurements(parsed.tag_source or source or parsed.talker or "unknown", t_meas_s,
-                                       t_meas_s if t_arrival_s is None else t_arrival_s)
+        found = sentence.to_measurements(parsed.tag_source or source or sentence.talker or "unknown", t_meas_s,
+                                         t_meas_s if t_arrival_s is None else t_arrival_s)
         if not found:
-            self.counts.ignored[parsed.sentence_kind] += 1
+            self.counts.ignored[sentence.sentence_kind] += 1
         for m in found:
             self._measurement(m, fed)
 
@@ -177,6 +194,23 @@ class LiveStream:
             return
         self._measurement(replace(m, t_meas_s=t_meas_s, t_arrival_s=t_meas_s if t_arrival_s is None
                                   else t_arrival_s), fed)
+
+    def _advance_ahead(self, t_own_s: float | None, t_arrival_s: float | None, fed: Fed) -> None:
+        """Move the horizon a line brings before its sentence is decoded, if the line is measured after it and
+        its time is on the stream's clock (module docstring)."""
+        t_meas_s = t_own_s if t_own_s is not None else t_arrival_s
+        if self.navigator is None or t_meas_s is None:
+            return
+        if self._max_offset_s is not None:
+            if t_arrival_s is not None:
+                off = abs(t_meas_s - t_arrival_s) > self._max_offset_s
+            else:
+                off = self._t_last_s is not None and t_meas_s - self._t_last_s > self._max_offset_s
+            if off:
+                return  # _time_of decides on it, after the sentence
+        horizon = (t_meas_s if t_arrival_s is None else t_arrival_s) - self.fusion_delay_s
+        if t_meas_s > horizon:
+            fed.outputs.extend(self.navigator.advance(horizon))
 
     def _time_of(self, t_own_s: float | None, t_arrival_s: float | None) -> float:
         """Measurement time of a line or message (module docstring), checked against the clock."""
