@@ -137,6 +137,9 @@ def test_measurement_jacobians_match_finite_differences(rng, kind, values):
             assert np.all(built.H[:, considered] == 0.0)
             assert np.max(np.abs(numeric[:, considered])) < 5e-3  # |de_ss/dV_N| ≈ 1/286 rad per m/s
             numeric[:, considered] = 0.0
+        if kind is Kind.WATER_SPEED:  # the transverse row's dh/dk = v_s is considered, not used (updates.py)
+            assert built.H[1, S.LOG_SCALE] == 0.0 and built.H[0, S.LOG_SCALE] != 0.0
+            numeric[1, S.LOG_SCALE] = 0.0
         assert np.allclose(built.H, numeric, rtol=1e-5, atol=1e-8)
 
 

@@ -170,7 +170,17 @@ class MeasurementModels:
 
     def _water_speed(self, m, x, att, rates):
         """z = lag_tau((1 + k) [u_s, v_s] + b) ≈ (1 + k) ([u_s, v_s] - tau [u_s', v_s']) + b; the lag correction
-        uses the process model's accelerations (considered, not differentiated)."""
+        uses the process model's accelerations (considered, not differentiated).
+
+        The scale k is estimated from the longitudinal row only: in the transverse row dh/dk = v_s is left out
+        of H (the k v_s term considered, not estimated). An EKF takes dh/dk at the estimate, v_s_hat = v_s - e,
+        whose error e is also in the innovation y = (1 + k) e + ...: the gain's k row P_kk v_s_hat / S then
+        correlates with y and moves k by E[dk] = -P_kk (1 + k) E[e^2] / S per update (regression on a noisy
+        regressor; Ljung 1979), information the data do not hold. The transverse v_s is near zero on a straight
+        line (|v_s| < 0.05 m/s) and mostly made of its own error (sway, 15 m x r, roll rate): it taught k
+        nothing but that drift, and the offsets followed along the ridge (1 + k) u + b = const (Zeefakkel survey,
+        honest R: k 0.02 -> -0.19, b 0.05 -> 0.87 in 1200 s). The longitudinal regressor u_s ~ 4.5 m/s carries
+        k's real information (speed changes in turns) and keeps k and b at the truth."""
         if "long_mps" not in m.values:
             return None
         params = self.suite.speed_log
@@ -190,17 +200,18 @@ class MeasurementModels:
         us -= ly * r_wave
         vs += lx * r_wave
         rows = [("long_mps", us, S.LOG_OFFSET_U,
-                 {S.U: 1.0, S.R: -ly, S.WAVE_YAW_RATE: -ly * wave[0], S.WAVE_YAW: -ly * wave[1]})]
-        if "trans_mps" in m.values:
+                 {S.U: 1.0, S.R: -ly, S.WAVE_YAW_RATE: -ly * wave[0], S.WAVE_YAW: -ly * wave[1]}, True)]
+        if "trans_mps" in m.values:  # dh/dk not in H (docstring)
             rows.append(("trans_mps", vs, S.LOG_OFFSET_V,
-                         {S.V: 1.0, S.R: lx, S.WAVE_YAW_RATE: lx * wave[0], S.WAVE_YAW: lx * wave[1]}))
+                         {S.V: 1.0, S.R: lx, S.WAVE_YAW_RATE: lx * wave[0], S.WAVE_YAW: lx * wave[1]}, False))
         z = np.array([m.values[name] for name, *_ in rows])
-        h = np.array([scale * speed + x[offset] for _, speed, offset, _ in rows])
+        h = np.array([scale * speed + x[offset] for _, speed, offset, *_ in rows])
         hm = np.zeros((len(rows), N_STATES))
-        for i, (_, speed, offset, partials) in enumerate(rows):
+        for i, (_, speed, offset, partials, estimates_scale) in enumerate(rows):
             for state, value in partials.items():
                 hm[i, state] = scale * value
-            hm[i, S.LOG_SCALE] = speed
+            if estimates_scale:
+                hm[i, S.LOG_SCALE] = speed
             hm[i, offset] = 1.0
         return MeasurementModel(z, h, hm, np.eye(len(rows)) * params.white_sigma_mps**2,
                                 motion=np.eye(len(rows)) * self.inflation.water_speed_m2_s2)
