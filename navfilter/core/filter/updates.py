@@ -56,12 +56,11 @@ class NoiseInflation:
     # (0.8 x 0.2 deg per m/s x ~0.15 m/s) and the time-correlated part of the 0.1 deg rounding
     rate_rad2_s2: float = math.radians(0.05) ** 2  # not adapted (the ROT's innovations set the wave yaw):
     # the follow-up lag of the low-frequency yaw acceleration (tau r', up to 0.1 deg/s in a zig-zag), vibration
-    water_speed_m2_s2: float = 0.01  # measured on the simulator at sea state 3: the log's own residual is 0.043 m/s
-    # (R ≈ 0.0019, NIS 0.72 with 0.0025); kept at 0.01 because a log trusted that much amplifies the model-based
-    # filter's straight-line drift of u, current and log scale (turning-circle outage errors x2, README). Still so
-    # with the anemometer's wind load in the model: a calm-sea nominal of 0.00025 (NIS 1.26) puts every NEES and NIS
-    # in its band but raises the GPS-only 300 s outage median from 0.30 to 0.97 (0.001: NIS 1.03, NEES velocity
-    # 1.03, GPS 300 s as bad) (README, "anemometer")
+    water_speed_m2_s2: float = 0.00025  # the calm-sea nominal, adapted up by the innovations (x1..25; the log's own
+    # residual on the simulator at sea state 3 is 0.043 m/s). It was 0.01 while the EKF drifted the log scale and
+    # offsets along (1 + k) u + b = const through the transverse row's dh/dk (see _water_speed); with k estimated
+    # from the longitudinal row only, k and b stay at the truth and the honest value dead-reckons better
+    # (outage medians model/kinematic: GPS 60 s 0.26, GPS 300 s 0.14, GPS + log 300 s 0.08, against 0.37, 0.29, 0.07)
 
 
 class MeasurementModels:
