@@ -54,7 +54,7 @@ def test_no_nan_in_any_output(runs, name):
     assert len(result.states) > 50
     for out in result.outputs:
         numbers = [v for v in out.values.values() if isinstance(v, float)]
-        assert numbers and all(math.isfinite(v) for v in numbers), (out.kind, out.t_s)
+        assert (numbers or out.kind != "state") and all(math.isfinite(v) for v in numbers), (out.kind, out.t_s)
     assert all(c.error_m >= 0.0 and math.isfinite(c.error_m) and math.isfinite(c.sigma_m) for c in result.checks)
 
 

@@ -13,6 +13,7 @@ from navfilter.adapters.nmea0183.encode import checksum
 from navfilter.adapters.trial_files import TRUTH_CSV_COLUMNS, write_trial
 from navfilter.cli import main
 from navfilter.config import load_sensor_suite
+from navfilter.core.disturbances.current import CurrentParams, GaussMarkovCurrent
 from navfilter.core.sim import scenario
 from navfilter.core.ship import inoue, linear
 from navfilter.core.ship.inoue import ShipState
@@ -87,6 +88,23 @@ def test_survey_holds_its_lines_in_current_and_wind(ships):
     first = (cols["north_m"] > 200) & (cols["north_m"] < length - 100) & (cols["t"] - cols["t"][0] < 500)
     assert np.sqrt(np.mean(cols["east_m"][first] ** 2)) < 15.0  # cross-track RMS on the first line (< 0.4 L)
 
+
+
+def test_current_variation_is_gauss_markov_about_the_mean(ships):
+    """TrialSetup.current_variation (sigma, tau): each component's increments over dt have the variance
+    sigma^2 (1 - e^{-2 dt / tau}) of the exact Gauss-Markov step; without it the current is constant."""
+    sigma, tau, dt = 0.3, 600.0, 1.0
+    current = GaussMarkovCurrent(CurrentParams(0.4, math.radians(45), sigma, tau), np.random.default_rng(3))
+    samples = []
+    for _ in range(20000):
+        samples.append(current.velocity_ne.copy())
+        current.step(dt)
+    increments = np.diff(np.array(samples), axis=0)
+    expected = sigma**2 * (1.0 - math.exp(-2.0 * dt / tau))
+    assert np.allclose(increments.var(axis=0), expected, rtol=0.05)
+    setup = dict(trial="zigzag", duration_s=200, rudder_rad=math.radians(10), current=(0.4, math.radians(45)))
+    steady, varying = simulate(ships, **setup), simulate(ships, **setup, current_variation=(sigma, tau))
+    assert np.ptp(steady["current_n_mps"]) == 0.0 and np.ptp(varying["current_n_mps"]) > 0.01
 
 def test_tanker_with_zero_rudder_diverges_into_a_steady_turn(ships):
     """Källström (1979) Fig. 2.3b: the straight line is a saddle; with zero rudder a tiny yaw grows

@@ -153,14 +153,15 @@ def _sensor_failures(tmp: Path, out) -> None:
 
 def _monte_carlo(tmp: Path, out, runs: int) -> None:
     out(f"\n== Monte-Carlo consistency: {runs} runs, Zeefakkel 10/10 zig-zag, sea state 3, installation errors"
-        " drawn from the filter's priors ==")
+        " and the current's variation drawn from the filter's priors ==")
     nees_runs = {g: [] for g in evaluation.GROUP_DOF}
     nis_runs: dict[str, list[float]] = {}
-    sigma = FilterOptions().initial_sigma
+    sigma, noise = FilterOptions().initial_sigma, FilterOptions().noise
     base = load_sensor_suite("full")
     for seed in range(runs):
-        # the installation errors of each run are drawn from the filter's own priors (Bar-Shalom et al. 2001
-        # §5.4: a consistency test needs truth drawn from the assumed distributions)
+        # the installation errors of each run are drawn from the filter's own priors, and the current varies as
+        # the filter's current model says (Gauss-Markov, its sigma and tau, about the mean current) (Bar-Shalom et
+        # al. 2001 §5.4: a consistency test needs truth drawn from the assumed distributions)
         rng = np.random.default_rng(5000 + seed)
         suite = replace(base,
                         gyrocompass=replace(base.gyrocompass, bias_rad=rng.normal(0, sigma["gyro_bias_rad"])),
@@ -169,7 +170,7 @@ def _monte_carlo(tmp: Path, out, runs: int) -> None:
                         rudder=replace(base.rudder, offset_rad=rng.normal(0, sigma["rudder_offset_rad"])))
         path = simulate(tmp, f"mc{seed}", suite=suite, ship_name="zeefakkel", trial="zigzag",
                         rudder_rad=math.radians(10), sea_state=3, seed=1000 + seed, wind=(8.0, math.radians(240)),
-                        current=(0.3, math.radians(45)))
+                        current=(0.3, math.radians(45)), current_variation=(noise.current_sigma_mps, noise.current_tau_s))
         est, err, nav, _ = replay_errors(path, "zeefakkel", "auto", suite=suite)
         ok = est["t"] - est["t"][0] > 60
         for group, values in evaluation.nees(err, est).items():

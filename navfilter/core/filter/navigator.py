@@ -486,8 +486,10 @@ class Navigator:
             self.p[i, :] = 0.0
             self.p[:, i] = 0.0
             self.p[i, i] = floor[i] ** 2
+        outputs.append(Output("event", m.t_meas_s, {"event": "covariance_reset",
+                                                    "stream": f"{m.source}:{m.kind.value}",
+                                                    "rejections_in_row": health.consecutive_rejections}))
         health.consecutive_rejections = 0
-        outputs.append(Output("event", m.t_meas_s, {"event": "covariance_reset", "stream": f"{m.source}:{m.kind.value}"}))
 
     def _adapted(self, scale: float, innovation, gate: float | None, bounds: tuple[float, float],
                  gain: float) -> float:

@@ -199,18 +199,19 @@ class LiveStream:
         """Move the horizon a line brings before its sentence is decoded, if the line is measured after it and
         its time is on the stream's clock (module docstring)."""
         t_meas_s = t_own_s if t_own_s is not None else t_arrival_s
-        if self.navigator is None or t_meas_s is None:
-            return
-        if self._max_offset_s is not None:
-            if t_arrival_s is not None:
-                off = abs(t_meas_s - t_arrival_s) > self._max_offset_s
-            else:
-                off = self._t_last_s is not None and t_meas_s - self._t_last_s > self._max_offset_s
-            if off:
-                return  # _time_of decides on it, after the sentence
+        if self.navigator is None or t_meas_s is None or self._off_clock(t_meas_s, t_arrival_s):
+            return  # (off the clock: _time_of decides on it, after the sentence)
         horizon = (t_meas_s if t_arrival_s is None else t_arrival_s) - self.fusion_delay_s
         if t_meas_s > horizon:
             fed.outputs.extend(self.navigator.advance(horizon))
+
+    def _off_clock(self, t_meas_s: float, t_arrival_s: float | None) -> bool:
+        """Further than max_clock_offset_s from the arrival time, or (none) ahead of the stream's time."""
+        if self._max_offset_s is None:
+            return False
+        if t_arrival_s is not None:
+            return abs(t_meas_s - t_arrival_s) > self._max_offset_s
+        return self._t_last_s is not None and t_meas_s - self._t_last_s > self._max_offset_s
 
     def _time_of(self, t_own_s: float | None, t_arrival_s: float | None) -> float:
         """Measurement time of a line or message (module docstring), checked against the clock."""
@@ -218,10 +219,8 @@ class LiveStream:
         if t_meas_s is None:
             raise Rejected("no_time", "no TAG time, no arrival time and no line before")
         if self._max_offset_s is not None:
-            if t_arrival_s is not None:
-                off = abs(t_meas_s - t_arrival_s) > self._max_offset_s
-            else:
-                off = self._t_last_s is not None and t_meas_s - self._t_last_s > self._max_offset_s
+            off = self._off_clock(t_meas_s, t_arrival_s)
+            if t_arrival_s is None:
                 self._jumps_in_row = self._jumps_in_row + 1 if off else 0
                 off = off and self._jumps_in_row < self._jump_after
             if off:

@@ -59,10 +59,9 @@ class NoiseInflation:
     water_speed_m2_s2: float = 0.00025  # the calm-sea nominal, adapted up by the innovations (x1..25; the log's own
     # residual on the simulator at sea state 3 is 0.043 m/s). It was 0.01 while the EKF drifted the log scale and
     # offsets along (1 + k) u + b = const through the transverse row's dh/dk (see _water_speed); with k estimated
-    # from the longitudinal row only, k and b stay at the truth (Zeefakkel survey). Outage medians model/kinematic
-    # with 0.00025: GPS 60 s 0.26, GPS 300 s 0.14, GPS + log 300 s 0.08 (0.01 before the fix: 0.37, 0.29, 0.07), but
-    # the absolute errors are mixed: better in the Zeefakkel zig-zag and turning circle, worse in the Mariner's
-    # (GPS 300 s turning circle 13.8 / 365 m against 5.4 / 117 m)
+    # from the longitudinal row only, k and b stay at the truth (Zeefakkel survey). With the model's unexplained
+    # acceleration at 2e-4 (model.ProcessNoise) the outage medians model/kinematic are GPS 60 s 0.30, GPS 300 s
+    # 0.18, GPS + log 300 s 0.06 (0.01 before the fix: 0.37, 0.29, 0.07) and every NEES and NIS is in its band (README)
 
 
 class MeasurementModels:

@@ -29,6 +29,7 @@ class TrialSetup:
     sea_state: int = 0
     wind: tuple[float, float] = (0.0, 0.0)  # speed, from
     current: tuple[float, float] = (0.0, 0.0)  # speed, set (toward)
+    current_variation: tuple[float, float] = (0.0, 1800.0)  # sigma per component (m/s), tau (s): Gauss-Markov
     heading_rad: float = 0.0
     seed: int = 1
     duration_s: float | None = None
@@ -44,7 +45,8 @@ def build(ship: ShipParams, suite: SensorSuite, setup: TrialSetup):
     if setup.approach_s is not None and setup.trial != "survey":
         trial.approach_s = setup.approach_s
     environment = simulator.Environment(
-        current=CurrentParams(speed_mps=setup.current[0], set_rad=setup.current[1]),
+        current=CurrentParams(speed_mps=setup.current[0], set_rad=setup.current[1],
+                              sigma_mps=setup.current_variation[0], tau_s=setup.current_variation[1]),
         wind_speed_mps=setup.wind[0], wind_from_rad=setup.wind[1], sea_state=setup.sea_state)
     settings = simulator.SimulationSettings(
         seed=setup.seed, initial_heading_rad=setup.heading_rad,
@@ -63,6 +65,8 @@ def build(ship: ShipParams, suite: SensorSuite, setup: TrialSetup):
         "datum_lon_deg": f"{math.degrees(settings.datum.lon_rad):.8f}",
         "devices": ",".join(f"{name}={p.source}" for name, p in suite.devices().items()),
     }
+    if setup.current_variation[0] > 0.0:
+        metadata["current_variation"] = f"sigma {setup.current_variation[0]:.3f} m/s, tau {setup.current_variation[1]:.0f} s"
     return simulator.run(ship, suite, trial, environment, settings), metadata
 
 
