@@ -17,8 +17,8 @@ A line measured after the horizon it brings (the usual case: the fusion delay ho
 measurement back) moves the horizon as soon as its time is known, before its sentence is decoded:
 its own measurements are not fused by that move, so the fused result is the same, and the states
 the move completes go out without waiting for the decoding (the daemon's latency). The line's
-time comes from its TAG block, which has its own checksum; the line moves the horizon even if its
-sentence is then rejected or carries no measurement, as the clock it is.
+time comes from its TAG block, which has its own checksum, or from its arrival; the line moves the
+horizon even if its sentence is then rejected or carries no measurement, as the clock it is.
 
 Until a datum is known (none given), measurements are held back and the datum is put at the
 first position; they are then pushed in their order as if they had just come.
