@@ -197,17 +197,15 @@ class ProcessModel:
             a[S.U, S.FORCE_U] = a[S.V, S.FORCE_V] = a[S.R, S.FORCE_R] = 1.0
         else:
             a[S.HEADING, S.R] = 1.0
-        inv_tau_c = 1.0 / self.noise.current_tau_s
-        inv_tau_f = 1.0 / self.noise.force_tau_s
         a[S.NORTH, S.CURRENT_N] = 1.0
         a[S.EAST, S.CURRENT_E] = 1.0
-        a[S.FORCE_U, S.FORCE_U] = a[S.FORCE_V, S.FORCE_V] = a[S.FORCE_R, S.FORCE_R] = -inv_tau_f
-        a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -inv_tau_c
+        a[S.FORCE_U, S.FORCE_U] = a[S.FORCE_V, S.FORCE_V] = a[S.FORCE_R, S.FORCE_R] = -self._inv_tau_f
+        a[S.CURRENT_N, S.CURRENT_N] = a[S.CURRENT_E, S.CURRENT_E] = -self._inv_tau_c
         a[S.GPS_BIAS_N, S.GPS_BIAS_N] = a[S.GPS_BIAS_E, S.GPS_BIAS_E] = -self.gps_inv_tau
-        w0 = self.noise.wave_yaw_omega_rad_s
+        stiffness, damping = self._wave_yaw_gains  # the shaping filter of wave_yaw_acceleration
         a[S.WAVE_YAW, S.WAVE_YAW_RATE] = 1.0
-        a[S.WAVE_YAW_RATE, S.WAVE_YAW] = -w0 * w0
-        a[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] = -2.0 * self.noise.wave_yaw_damping * w0
+        a[S.WAVE_YAW_RATE, S.WAVE_YAW] = stiffness
+        a[S.WAVE_YAW_RATE, S.WAVE_YAW_RATE] = -damping
         a[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1, S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = self.loop
         a.flags.writeable = False
         return a

@@ -40,9 +40,9 @@ CALIBRATION_STATES = (S.CURRENT_N, S.CURRENT_E, S.GPS_BIAS_N, S.GPS_BIAS_E, S.GY
                       S.FORCE_V, S.FORCE_R)
 """Slow sensor and disturbance states: held during the alignment after start-up, so a poor initial
 guess of position, heading or speed is not absorbed by them (Wulder 7.3.2.3: initial errors)."""
-GYRO_CONSIDERED = tuple(i for i in range(N_STATES) if i not in (S.HEADING, S.R, S.GYRO_BIAS, S.GYRO_LOOP, S.GYRO_LOOP_RATE,
-                                                  S.V, S.FORCE_V, S.FORCE_R, S.RUDDER_OFFSET, S.WAVE_YAW,
-                                                  S.WAVE_YAW_RATE))
+GYRO_CONSIDERED = tuple(i for i in range(N_STATES) if i not in (S.HEADING, S.R, S.GYRO_BIAS, S.GYRO_LOOP,
+                                                                 S.GYRO_LOOP_RATE, S.V, S.FORCE_V, S.FORCE_R,
+                                                                 S.RUDDER_OFFSET, S.WAVE_YAW, S.WAVE_YAW_RATE))
 """States a gyrocompass update does not correct (Schmidt consider states): heading and rate carry no usable
 information about position, surge speed, current or the log and GPS errors, and the coloured wave yaw in
 them would otherwise leak into those through the model's correlations during dead reckoning. They do correct

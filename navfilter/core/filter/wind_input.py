@@ -54,7 +54,7 @@ from navfilter.core.ship.params import ShipParams
 
 from .model import Inputs, S
 
-LOAD_COLUMNS = [int(i) for i in (S.HEADING, S.U, S.V, S.CURRENT_N, S.CURRENT_E)]
+LOAD_COLUMNS = (S.HEADING, S.U, S.V, S.CURRENT_N, S.CURRENT_E)
 """States the wind load depends on (columns of :func:`wind_load`'s Jacobian)."""
 
 
