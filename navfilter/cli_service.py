@@ -88,6 +88,8 @@ def add_commands(sub) -> None:
     p = sub.add_parser("bench-service", help="daemon latency (sample -> state) and soak at 10x rate")
     p.add_argument("--minutes", type=float, default=1.0, help="length of the soak")
     p.add_argument("--rate", type=float, default=10.0, help="speed-up of the soak (nominal rate multiple)")
+    p.add_argument("--idle", choices=("sleep", "spin", "both"), default="both",
+                   help="the daemon's idle strategy ([daemon] idle in its TOML); both: one run each")
 
 
 def cmd_run(args) -> int:
@@ -264,11 +266,16 @@ def _live_table(states: list[dict], running, rows: int = 8, refresh_s: float = 0
 
 
 def cmd_bench_service(args) -> int:
-    bench_service(args.minutes, args.rate)
+    from navfilter.service import IDLE_STRATEGIES
+
+    for idle in IDLE_STRATEGIES if args.idle == "both" else (args.idle,):
+        print(f"== daemon with [daemon] idle = \"{idle}\"")
+        bench_service(args.minutes, args.rate, idle=idle)
     return 0
 
 
-def bench_service(minutes: float = 1.0, rate: float = 10.0, latency_s: float = 20.0, out=print) -> dict:
+def bench_service(minutes: float = 1.0, rate: float = 10.0, latency_s: float = 20.0, idle: str = "sleep",
+                  out=print) -> dict:
     """Daemon process over loopback: end-to-end latency (sensor sample published -> its state received)
     p50/p99 during ``latency_s`` s of trial at 1x, then a soak of ``minutes`` at ``rate`` x: daemon RSS
     growth, and loss on the must-deliver keys (inputs counted by the daemon, states on the grid)."""
@@ -282,7 +289,8 @@ def bench_service(minutes: float = 1.0, rate: float = 10.0, latency_s: float = 2
         port = free_port()
         (tmp / "zenoh.json5").write_text(json.dumps(loopback_config("router", listen_port=port)))
         (tmp / "navfilter.toml").write_text('[vessel]\nname = "bench"\n[zenoh]\nconfig = "zenoh.json5"\n'
-                                            '[filter]\nclock = "measurement"\n')
+                                            '[filter]\nclock = "measurement"\n'
+                                            f'[daemon]\nidle = "{idle}"\n')
         daemon = subprocess.Popen([sys.executable, "-m", "navfilter.cli", "run", "--config",
                                    str(tmp / "navfilter.toml")], stderr=subprocess.PIPE, text=True)
         try:
@@ -389,7 +397,9 @@ def _bench_figures(sent, received, rss_mb: list[float], rate: float, soak_s: flo
             "state_grid_gaps": int(np.sum(grid > 1)), "state_duplicates": int(len(t_states) - len(np.unique(t_states))),
             "soak_s": soak_s, "rate": rate, "rss_mb_soak_start": rss_mb[0] if rss_mb else None,
             "rss_mb_soak_end": rss_mb[-1] if rss_mb else None,
-            "rss_growth_mb": rss_mb[-1] - rss_mb[0] if rss_mb else None}
+            "rss_growth_mb": rss_mb[-1] - rss_mb[0] if rss_mb else None,
+            "rss_mb_at_soak_quarters": [rss_mb[round(q * (len(rss_mb) - 1))] for q in (0, 0.25, 0.5, 0.75, 1)]
+            if rss_mb else None}
 
 
 HANDLERS: dict = {"run": cmd_run, "record": cmd_record, "play": cmd_play, "bridge": cmd_bridge, "demo": cmd_demo,

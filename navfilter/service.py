@@ -19,9 +19,12 @@ Bad input is counted (health ``decode_rejections`` and per input key) and logged
 Logs are JSON lines on stderr. SIGTERM/SIGINT: inputs closed, the pending measurements fused, outputs
 and a last health published, session closed, exit 0.
 
-Threads: the zenoh callback only time-stamps a sample and puts it on an unbounded queue; it runs
-in zenoh's receiving thread (``indirect=False``), because the default hand-over to a Python thread
-can drop samples when that thread lags. The main loop takes samples off the queue and fuses them; each
+Threads (``[daemon] idle``): with ``sleep`` (the default) the zenoh callback only time-stamps a sample and
+puts it on an unbounded queue; it runs in zenoh's receiving thread (``indirect=False``), because the
+default hand-over to a Python thread can drop samples when that thread lags, and the main loop blocks on
+the queue. With ``spin`` zenoh keeps the samples in bounded FIFO channels and the main loop polls them
+without sleeping: one core busy all the time, for a lower latency (_SpinningReceiver). Either way the
+main loop fuses the samples; each
 state is published from the Navigator's ``on_state`` hook the moment it is made, before the
 rest of the step (the measurement that carried the filter past the grid time is fused after it).
 (Fusing inside the callback saves one thread wake-up, ~0.05 ms, but a slow step then
@@ -55,6 +58,9 @@ from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind
 
 CLOCKS = ("arrival", "measurement")
+IDLE_STRATEGIES = ("sleep", "spin")
+_SPIN_CAPACITY = 100_000  # samples zenoh may hold for a spinning daemon before it back-pressures the link
+_SPIN_SWITCH_S = 0.0005  # interpreter switch interval while spinning: how long a query callback waits for the GIL
 NODE = "navfilter"
 NMEA_TALKER = "IN"  # NMEA 0183 talker of integrated navigation
 _DEFAULTS = {
@@ -63,6 +69,7 @@ _DEFAULTS = {
     "filter": {"model": "auto", "clock": "arrival", "fusion_delay_s": 0.5, "datum_deg": None,
                "max_clock_offset_s": 60.0},
     "output": {"state_rate_hz": 10.0, "health_rate_hz": 1.0, "nmea_rate_hz": 1.0},
+    "daemon": {"idle": "sleep"},
     "timeouts_s": dict(FilterOptions().timeouts_s),
 }
 _LINGER_S = 0.5  # BLOCK puts drain before the session closes
@@ -92,6 +99,7 @@ class ServiceConfig:
     health_rate_hz: float = 1.0
     nmea_rate_hz: float = 1.0
     timeouts_s: dict | None = None
+    idle: str = "sleep"
     source: str = "<built in code>"
 
     @property
@@ -128,7 +136,7 @@ def _file(base: Path, ref: str) -> str | Path:
 
 
 def load_service_config(path: str | Path) -> ServiceConfig:
-    """``[vessel] [zenoh] [filter] [output] [timeouts_s]`` of a daemon TOML, checked (ConfigError says what)."""
+    """``[vessel] [zenoh] [filter] [output] [timeouts_s] [daemon]`` of a daemon TOML, checked (ConfigError says what)."""
     path = Path(path)
     try:
         data = read_toml(path)
@@ -156,6 +164,8 @@ def _build_config(path: Path, data: dict) -> ServiceConfig:
             raise ConfigError(f"[{section}] unknown keys {sorted(extra)}; known: {sorted(defaults)}")
         merged[section] = {**defaults, **given}
     vessel, filt, out = merged["vessel"], merged["filter"], merged["output"]
+    if merged["daemon"]["idle"] not in IDLE_STRATEGIES:
+        raise ConfigError(f"[daemon] idle must be one of {IDLE_STRATEGIES}, got {merged['daemon']['idle']!r}")
     if vessel["name"] is None:
         raise ConfigError("[vessel] name is required (the zenoh prefix is nav/<name>)")
     for key in ("name", "ship", "sensors"):
@@ -195,7 +205,8 @@ def _build_config(path: Path, data: dict) -> ServiceConfig:
     return ServiceConfig(vessel["name"], vessel["ship"], vessel["sensors"], ship, suite, zenoh_path, filt["model"],
                          filt["clock"], _number("[filter] fusion_delay_s", filt["fusion_delay_s"], 0.0, 60.0, False),
                          datum, _number("[filter] max_clock_offset_s", filt["max_clock_offset_s"], 0.0),
-                         rates["state_rate_hz"], rates["health_rate_hz"], rates["nmea_rate_hz"], timeouts, str(path))
+                         rates["state_rate_hz"], rates["health_rate_hz"], rates["nmea_rate_hz"], timeouts,
+                         merged["daemon"]["idle"], str(path))
 
 
 class JsonLog:
@@ -265,7 +276,7 @@ class Daemon:
                                   max_clock_offset_s=config.max_clock_offset_s, max_pending=20_000)
         self._pubs: dict = {}
         self._live = config.clock == "arrival"
-        self._samples: queue.SimpleQueue = queue.SimpleQueue()
+        self._samples = (_SpinningReceiver if config.idle == "spin" else _SleepingReceiver)(clock)
         self._latest_state: bytes | None = None
         self._config_json = json.dumps(finite_json(config.as_dict())).encode()
         self.counters = Counter()
@@ -280,9 +291,6 @@ class Daemon:
         self._started = clock()
 
     # ----------------------------------------------------------------------------------- zenoh
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._samples.put((self.clock(), str(sample.key_expr), sample.payload.to_bytes()))
-
     def _on_query(self, payload: Callable[[], bytes | None], key: str):
         def reply(query: zenoh.Query) -> None:
             data = payload()
@@ -305,9 +313,9 @@ class Daemon:
                                                                             state_key(prefix))),
                       s.declare_queryable(config_key(prefix), self._on_query(lambda: self._config_json,
                                                                              config_key(prefix)))]
-        subscribers = [s.declare_subscriber(f"{prefix}/{channel}/*",
-                                            zenoh.handlers.Callback(self._on_sample, indirect=False))
+        subscribers = [s.declare_subscriber(f"{prefix}/{channel}/*", self._samples.handler())
                        for channel in (NMEA, JSON)]
+        self._samples.attach(subscribers)
         token = s.liveliness().declare_token(alive_key(prefix, NODE))
         self.log("info", "ready", prefix=prefix, clock=self.config.clock, config=self.config.source)
         if on_ready is not None:
@@ -316,11 +324,11 @@ class Daemon:
         next_health = self.clock()
         try:
             while not stop.is_set():
-                try:
-                    self._process(self._samples.get(timeout=tick_s))
-                except queue.Empty:
-                    if self._live:
-                        self._log_events(self.stream.tick(self.clock()))
+                item = self._samples.next(tick_s)
+                if item is not None:
+                    self._process(item)
+                elif self._live:
+                    self._log_events(self.stream.tick(self.clock()))
                 changed = self._changed()  # always evaluated: it keeps the last signature
                 if changed or self.clock() >= next_health:
                     self._publish_health(pubs["health"])
@@ -328,8 +336,9 @@ class Daemon:
         finally:
             for subscriber in subscribers:
                 subscriber.undeclare()
-            while not self._samples.empty():
-                self._process(self._samples.get_nowait())
+            for item in self._samples.drain():
+                self._process(item)
+            self._samples.detach()
             self._log_events(self.stream.flush())
             self._publish_health(pubs["health"], final=True)
             time.sleep(_LINGER_S)
@@ -429,12 +438,103 @@ class Daemon:
             "counters": {"samples": self.counters["samples"], "lines": counts.lines,
                          "json_messages": counts.json_messages, "states": self.counters["states"],
                          "nmea_out": self.counters["nmea_out"], "health": self.counters["health"],
-                         "queue": self._samples.qsize()},
+                         "queue": self._samples.waiting()},
             "latency_ms": _percentiles_ms(self._latency_s), "uptime_s": now - self._started})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
         self.counters["health"] += 1
         publisher.put(json.dumps(self.health_message(final)).encode())
+
+
+class _SleepingReceiver:
+    """Idle strategy ``sleep``: zenoh's receiving thread time-stamps each sample and puts it on an unbounded
+    queue (a callback with ``indirect=False``); the main loop blocks on the queue until a sample or a tick."""
+
+    def __init__(self, clock: Callable[[], float]):
+        self._clock, self._queue = clock, queue.SimpleQueue()
+
+    def handler(self) -> zenoh.handlers.Callback:
+        return zenoh.handlers.Callback(self._on_sample, indirect=False)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        self._queue.put((self._clock(), str(sample.key_expr), sample.payload.to_bytes()))
+
+    def attach(self, subscribers: list) -> None:
+        """Nothing to keep: the callbacks fill the queue."""
+
+    def detach(self) -> None:
+        """Nothing to undo."""
+
+    def next(self, timeout_s: float) -> tuple[float, str, bytes] | None:
+        """(arrival time, key, payload) of the next sample, or None after ``timeout_s`` without one."""
+        try:
+            return self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def drain(self):
+        """The samples still queued once the subscribers are undeclared."""
+        while not self._queue.empty():
+            yield self._queue.get_nowait()
+
+    def waiting(self) -> int:
+        return self._queue.qsize()
+
+
+class _SpinningReceiver:
+    """Idle strategy ``spin``: zenoh holds the samples in one bounded FIFO channel per subscriber (filled
+    without Python, back-pressuring the link when full) and the main loop polls them without ever sleeping.
+
+    It keeps one core busy all the time and buys latency: on a virtual machine each sleep and wake-up
+    (a system call) leaves the interpreter's caches and branch predictors cold, and the hand-over to a
+    sleeping thread costs a wake-up (docs/zenoh.md, "Latency"). A sample is time-stamped when it is taken
+    off its channel: at most one sample's processing after its arrival."""
+
+    def __init__(self, clock: Callable[[], float]):
+        self._clock, self._channels, self._switch_s = clock, [], None
+
+    def handler(self) -> zenoh.handlers.FifoChannel:
+        return zenoh.handlers.FifoChannel(_SPIN_CAPACITY)
+
+    def attach(self, subscribers: list) -> None:
+        """Poll these subscribers' channels; the interpreter hands the GIL to a waiting thread (a query's
+        callback) after 0.5 ms instead of 5 ms, as the spinning loop never releases it by itself."""
+        self._channels = [subscriber.handler for subscriber in subscribers]
+        self._switch_s = sys.getswitchinterval()
+        sys.setswitchinterval(_SPIN_SWITCH_S)
+
+    def detach(self) -> None:
+        if self._switch_s is not None:
+            sys.setswitchinterval(self._switch_s)
+
+    def next(self, timeout_s: float) -> tuple[float, str, bytes] | None:
+        """As _SleepingReceiver.next, polling; the channel that gave a sample is polled last next time."""
+        channels, deadline = self._channels, time.monotonic() + timeout_s
+        while True:
+            for i, channel in enumerate(channels):
+                sample = channel.try_recv()
+                if sample is not None:
+                    channels.append(channels.pop(i))
+                    return self._clock(), str(sample.key_expr), sample.payload.to_bytes()
+            if time.monotonic() >= deadline:
+                return None
+
+    def drain(self):
+        """The samples still in the channels once the subscribers are undeclared (then a channel raises when
+        empty)."""
+        for channel in self._channels:
+            while True:
+                try:
+                    sample = channel.try_recv()
+                except zenoh.ZError:
+                    break
+                if sample is None:
+                    break
+                yield self._clock(), str(sample.key_expr), sample.payload.to_bytes()
+
+    def waiting(self) -> None:
+        """Unknown: zenoh's channel does not tell its length."""
+        return None
 
 
 def serve(config: ServiceConfig, stop: threading.Event, on_ready: Callable[[], None] | None = None,

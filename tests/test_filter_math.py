@@ -35,6 +35,15 @@ def test_update_matches_filterpy(rng):
     assert np.allclose(ours_p, kf.P, atol=1e-10)
 
 
+@pytest.mark.parametrize("probability", [0.99, 0.9973, 0.9999])
+def test_gate_is_the_chi_square_quantile(probability):
+    from scipy.stats import chi2
+
+    assert ekf.chi2_gate(2, probability) == pytest.approx(-2.0 * math.log(1.0 - probability), rel=1e-12)  # closed form
+    for dof in (1, 2, 3):
+        assert ekf.chi2_gate(dof, probability) == pytest.approx(chi2.ppf(probability, dof), rel=1e-12)
+
+
 def test_gate_rejects_and_leaves_state_untouched():
     x, p = np.zeros(2), np.eye(2)
     hm = np.eye(2)

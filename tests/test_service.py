@@ -244,6 +244,7 @@ def test_a_line_ahead_of_its_horizon_releases_the_states_before_its_sentence_is_
 @pytest.mark.parametrize("toml, message", [
     ('[vessel]\nship = "zeefakkel"\n', "[vessel] name is required"),
     ('[vessel]\nname = "v"\n[output]\nrate = 5\n', "[output] unknown keys ['rate']"),
+    ('[vessel]\nname = "v"\n[daemon]\nidle = "poll"\n', "[daemon] idle must be one of ('sleep', 'spin')"),
     ('[vessel]\nname = "v"\n[output]\nstate_rate_hz = -1\n', "[output] state_rate_hz must be > 0"),
     ('[vessel]\nname = "v"\n[output]\nnmea_rate_hz = 3\n', "state_rate_hz / nmea_rate_hz must be a whole number"),
     ('[vessel]\nname = "v"\n[filter]\nclock = "wall"\n', "[filter] clock must be one of"),
@@ -272,6 +273,7 @@ def test_shipped_config_loads_with_the_documented_defaults():
     assert options.output_period_s == pytest.approx(0.1) and options.timeouts_s["position"] == 3.0
     assert (config.clock, config.fusion_delay_s) == ("arrival", 0.5)
     assert (config.state_rate_hz, config.health_rate_hz, config.nmea_rate_hz) == (10.0, 1.0, 1.0)
+    assert config.idle == "sleep"
 
 
 def test_nmea_output_decodes_to_the_estimate_with_pynmea2():
@@ -335,12 +337,13 @@ GARBAGE = {  # (channel, source, payload) -> the reason it must be counted under
 GARBAGE_REPEATS = 4
 
 
-@pytest.fixture(scope="module")
-def tag_time_run(tmp_path_factory):
-    """Daemon (measurement clock) fed the zig-zag text log by `navfilter play --rate 0` while this process
-    publishes garbage on every input key; then SIGTERM. Returns what was received and the daemon's exit."""
+@pytest.fixture(scope="module", params=["sleep", "spin"])
+def tag_time_run(tmp_path_factory, request):
+    """Daemon (measurement clock, each idle strategy) fed the zig-zag text log by `navfilter play --rate 0`
+    while this process publishes garbage on every input key; then SIGTERM. Returns what was received and the
+    daemon's exit."""
     tmp = tmp_path_factory.mktemp("tag")
-    toml, client, port = write_configs(tmp, "tagship", "measurement")
+    toml, client, port = write_configs(tmp, "tagship", "measurement", f'[daemon]\nidle = "{request.param}"\n')
     prefix = "nav/tagship"
     daemon = Daemon(toml)
     listener = Listener(port, prefix)
@@ -368,7 +371,7 @@ def tag_time_run(tmp_path_factory):
         listener.session.close()
     return {"played": played, "listener": listener, "alive": alive, "state_reply": state_reply,
             "config_reply": config_reply, "exit_code": exit_code, "logs": daemon.logs,
-            "options": load_service_config(toml).filter_options()}
+            "options": load_service_config(toml).filter_options(), "idle": request.param}
 
 
 def test_live_estimates_equal_replay_exactly_with_tag_times(tag_time_run):
@@ -408,6 +411,8 @@ def test_garbage_on_every_input_key_is_counted_and_the_daemon_lives_on(tag_time_
     assert len(reply) == 1 and all(math.isfinite(v) for v in reply[0].values() if isinstance(v, float))
     assert tag_time_run["config_reply"][0]["prefix"] == "nav/tagship"
     assert tag_time_run["config_reply"][0]["clock"] == "measurement"
+    assert tag_time_run["config_reply"][0]["idle"] == tag_time_run["idle"]
+    assert (final["counters"]["queue"] is None) == (tag_time_run["idle"] == "spin")  # a channel has no length
     check_against_schema(final, load_schema("navfilter.Health"))
 
 
@@ -506,12 +511,38 @@ def test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_
 
 # ---------------------------------------------------------------- benchmark (short soak: no loss)
 
-def test_short_soak_loses_nothing_on_must_deliver_keys():
+@pytest.mark.parametrize("idle", ["sleep", "spin"])
+def test_short_soak_loses_nothing_on_must_deliver_keys(idle):
     from navfilter.cli_service import bench_service
 
-    result = bench_service(minutes=0.075, rate=10.0, latency_s=2.0, out=lambda *_: None)
+    result = bench_service(minutes=0.075, rate=10.0, latency_s=2.0, idle=idle, out=lambda *_: None)
     assert result["daemon_exit_code"] == 0
     assert result["inputs_counted_by_daemon"] == result["inputs_sent"] > 1000
     assert result["state_grid_gaps"] == 0 and result["state_duplicates"] == 0
     assert result["nmea_out_received"] == result["nmea_out_expected"]
     assert result["states_received"] >= 10 * (2.0 + 4.5 * 10.0) - 5
+
+
+def test_the_stream_holds_no_more_memory_after_a_long_replay_than_early_in_it():
+    """The daemon's core (the LiveStream and its Navigator) keeps bounded history only: its Python heap
+    (tracemalloc) 5 minutes into the bundled survey is what it was at 1 minute (its history: 10 s)."""
+    import gc
+    import tracemalloc
+
+    from navfilter.cli_service import SOAK_TRIAL
+
+    samples = list(raw_samples(SOAK_TRIAL))
+    samples = samples[: len(samples) // 2]
+    stream = make_stream(load_ship("zeefakkel"), load_sensor_suite("full"))
+    tracemalloc.start()
+    try:
+        heap = []
+        for i, sample in enumerate(samples):
+            stream.feed(*sample)
+            if i in (len(samples) // 5, len(samples) - 1):
+                gc.collect()
+                heap.append(tracemalloc.get_traced_memory()[0])
+    finally:
+        tracemalloc.stop()
+    assert stream.navigator.t_s - stream.navigator._t_initialised > 290.0  # five minutes were fused
+    assert heap[1] - heap[0] < 20_000  # bytes: the queue and history fluctuate by a few kB

@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import lapack
-from scipy.stats import chi2
+from scipy.special import chdtri
 
 from navfilter.core.angles import wrap_pi
 
@@ -60,8 +60,10 @@ def _rows(states: tuple) -> np.ndarray:
 
 
 def chi2_gate(dof: int, probability: float) -> float:
-    """Threshold on NIS that a consistent measurement passes with the given probability."""
-    return float(chi2.ppf(probability, dof))
+    """Threshold on NIS that a consistent measurement passes with the given probability: the chi-square
+    quantile, as scipy.special.chdtri (the inverse survival function that scipy.stats.chi2.ppf also uses,
+    without importing scipy.stats: 0.3 s of every start)."""
+    return float(chdtri(dof, 1.0 - probability))
 
 
 def van_loan_discretise(a: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
