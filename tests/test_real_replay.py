@@ -271,11 +271,10 @@ def rotate(lever_arm_m, heading_rad):
                      x * math.sin(heading_rad) + y * math.cos(heading_rad)])
 
 
-@pytest.mark.xfail(strict=True, reason="filter: the default kinematic yaw noise (4e-7 rad^2/s^3) cannot follow "
-                                       "log C's 0.5 deg/s^2 turn entries; since the lock-out reset the heading is "
-                                       "re-acquired after each turn, but about a third of the headings are still "
-                                       "gated: the process noise has to be set per vessel (the real-log table does)")
 def test_default_process_noise_keeps_the_heading_of_log_c():
+    """Log C enters its turns at 0.5 deg/s^2. The default kinematic yaw noise (4e-6 rad^2/s^3) follows them:
+    93.6 % of its headings are accepted (at 4e-7 about a third were gated; the real-log table sets each
+    vessel's measured noise instead)."""
     result = LOGS["C"].replay(options=FilterOptions())
     heading = result.health["sources"]["n2k:52:heading"]
     assert heading["accepted"] >= 0.9 * heading["received"]

@@ -88,7 +88,7 @@ class ProcessNoise:
     # states, and the Mariner's GPS + log 300 s outage errors grow 2-5x (README)
     model_yaw_accel_rad2_s3: float = 2e-7
     kinematic_accel_m2_s3: float = 4e-3  # constant-velocity model: manoeuvres are noise
-    kinematic_yaw_accel_rad2_s3: float = 4e-7
+    kinematic_yaw_accel_rad2_s3: float = 4e-6
     current_sigma_mps: float = 0.3  # tidal current: changes by ~0.1 m/s in 10 min
     current_tau_s: float = 3600.0
     gyro_bias_rad2_s: float = 1e-11
