@@ -85,7 +85,10 @@ def _add_bench(sub):
                         "with the identified against the true ship file")
     p.add_argument("--runs", type=int, default=20, help="Monte-Carlo runs (accuracy)")
     p.add_argument("--parts", default="accuracy,outages,failures,consistency", help="accuracy: which tables")
-    p.add_argument("--ship", default="zeefakkel")
+    p.add_argument("--ship", default="zeefakkel", help="sim; accuracy: the ship of the consistency runs")
+    p.add_argument("--sensors", default="full", help="accuracy: the sensor suite of the consistency runs")
+    p.add_argument("--model", choices=["auto", "kinematic"], default="auto",
+                   help="accuracy: the filter's process model in the consistency runs")
     p.add_argument("--sea-state", type=int, default=4)
     p.add_argument("--duration", type=parse_duration, default=3600.0)
 
@@ -308,7 +311,8 @@ def cmd_bench(args) -> int:
         from navfilter.adapters import bench
 
         if args.what == "accuracy":
-            bench.bench_accuracy(args.runs, parts=tuple(args.parts.split(",")))
+            bench.bench_accuracy(args.runs, parts=tuple(args.parts.split(",")),
+                                 consistency=(args.ship, args.sensors, args.model))
         else:
             bench.bench_speed(args.duration)
         return 0

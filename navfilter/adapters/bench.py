@@ -151,13 +151,13 @@ def _sensor_failures(tmp: Path, out) -> None:
                 f"position RMS {pos.rms:.2f} m in the failure window")
 
 
-def _monte_carlo(tmp: Path, out, runs: int) -> None:
-    out(f"\n== Monte-Carlo consistency: {runs} runs, Zeefakkel 10/10 zig-zag, sea state 3, installation errors"
-        " and the current's variation drawn from the filter's priors ==")
+def _monte_carlo(tmp: Path, out, runs: int, ship: str = "zeefakkel", sensors: str = "full", model: str = "auto") -> None:
+    out(f"\n== Monte-Carlo consistency: {runs} runs, {ship} 10/10 zig-zag, sensors {sensors}, model {model}, sea "
+        "state 3, installation errors and the current's variation drawn from the filter's priors ==")
     nees_runs = {g: [] for g in evaluation.GROUP_DOF}
     nis_runs: dict[str, list[float]] = {}
     sigma, noise = FilterOptions().initial_sigma, FilterOptions().noise
-    base = load_sensor_suite("full")
+    base = load_sensor_suite(sensors)
     for seed in range(runs):
         # the installation errors of each run are drawn from the filter's own priors, and the current varies as
         # the filter's current model says (Gauss-Markov, its sigma and tau, about the mean current) (Bar-Shalom et
@@ -168,10 +168,10 @@ def _monte_carlo(tmp: Path, out, runs: int) -> None:
                         speed_log=replace(base.speed_log, scale_factor=rng.normal(0, sigma["log_scale"]),
                                           offset_mps=tuple(rng.normal(0, sigma["log_offset_mps"], 2))),
                         rudder=replace(base.rudder, offset_rad=rng.normal(0, sigma["rudder_offset_rad"])))
-        path = simulate(tmp, f"mc{seed}", suite=suite, ship_name="zeefakkel", trial="zigzag",
+        path = simulate(tmp, f"mc{seed}", suite=suite, ship_name=ship, trial="zigzag",
                         rudder_rad=math.radians(10), sea_state=3, seed=1000 + seed, wind=(8.0, math.radians(240)),
                         current=(0.3, math.radians(45)), current_variation=(noise.current_sigma_mps, noise.current_tau_s))
-        est, err, nav, _ = replay_errors(path, "zeefakkel", "auto", suite=suite)
+        est, err, nav, _ = replay_errors(path, ship, model, suite=suite)
         ok = est["t"] - est["t"][0] > 60
         for group, values in evaluation.nees(err, est).items():
             nees_runs[group].append(float(np.mean(values[ok])))
@@ -196,7 +196,9 @@ def _monte_carlo(tmp: Path, out, runs: int) -> None:
             f"[{lo:.2f}, {hi:.2f}] -> {'inside' if lo <= mean <= hi else 'OUTSIDE'}")
 
 
-def bench_accuracy(runs: int = 20, out=print, parts=("accuracy", "outages", "failures", "consistency")) -> None:
+def bench_accuracy(runs: int = 20, out=print, parts=("accuracy", "outages", "failures", "consistency"),
+                   consistency=("zeefakkel", "full", "auto")) -> None:
+    """The accuracy tables; ``consistency`` is (ship, sensor suite, model) of the Monte-Carlo runs."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         if "accuracy" in parts:
@@ -206,7 +208,7 @@ def bench_accuracy(runs: int = 20, out=print, parts=("accuracy", "outages", "fai
         if "failures" in parts:
             _sensor_failures(tmp, out)
         if "consistency" in parts:
-            _monte_carlo(tmp, out, runs)
+            _monte_carlo(tmp, out, runs, *consistency)
 
 
 def _decode_only_s(samples) -> tuple[float, float]:
