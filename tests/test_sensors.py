@@ -94,6 +94,25 @@ def test_gyro_steady_speed_error_matches_formula(rng):
     assert abs(np.mean(corrected[:, 1])) < 0.05 * abs(expected)
 
 
+@pytest.mark.parametrize("rate_hz", [1.0, 5.0, 20.0])
+def test_gyro_follow_up_lags_a_turn_by_tau_r_at_any_output_rate(rng, rate_hz):
+    """The follow-up is continuous (tau y' = x - y): sampled at any rate, a steady turn reads psi - tau r
+    and ROT reads r (the filter's model, updates), after the lag settles; before, the closed form
+    psi - tau r (1 - e^{-t/tau}) of a lag that starts settled on a turn that starts at t = 0."""
+    r, tau = math.radians(2.0), 0.3
+    params = GyrocompassParams(bias_rad=0.0, speed_corrected=True, white_sigma_rad=0.0, resolution_rad=0.0,
+                               rot_sigma_rad_s=0.0, rot_resolution_rad_s=0.0, follow_up_tau_s=tau)
+    sim = GyrocompassSimulator(params, rng)
+    sim.sample(STILL)
+    for k in range(1, round(10 * rate_hz) + 1):
+        t = k / rate_hz
+        out = sim.sample(replace(STILL, t_s=t, heading_rad=r * t, rate_body_rad_s=(0.0, 0.0, r)))
+        if k == 1:  # the first sample after the turn began at t = 0 (a ramp from the still sample)
+            assert out.heading_rad == pytest.approx(r * t - tau * r * (1.0 - math.exp(-t / tau)), abs=1e-12)
+    assert out.heading_rad == pytest.approx(r * t - tau * r, abs=1e-12)
+    assert out.rate_of_turn_rad_s == pytest.approx(r, abs=1e-12)
+
+
 def test_gyro_ballistic_transient_rings_at_the_schuler_period(rng):
     """After a reversal of course the non-ballistic part settles as a damped 84-min oscillation."""
     v = 5.0

@@ -20,7 +20,6 @@ from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship, read_toml, resolve_config
 from navfilter.core.geodesy import EARTH_RADIUS_M, EARTH_RATE_RAD_S
-from navfilter.core.sensors.common import first_order_lag
 from navfilter.core.ship import linear
 from navfilter.core.ship.params import ship_from_mapping
 from navfilter.core.sim import scenario
@@ -71,15 +70,6 @@ def test_gyro_speed_error_settles_to_the_closed_form():
     assert error[-1] == pytest.approx(expected, rel=1e-9)
     corrected = smoother.Installation((0, 0, 0), 1.0, 0.05, 1e-3, 1e-4, (0, 0, 0), latitude)
     assert not np.any(smoother.gyro_speed_error(t, north_speed, corrected))
-
-
-def test_sampled_lag_equals_the_discrete_first_order_lag_on_a_ramp():
-    tau, dt = 0.3, 0.2
-    y, slope = 0.0, 0.01
-    for k in range(1, 200):
-        y = first_order_lag(y, slope * k * dt, dt, tau)
-    assert (slope * 199 * dt - y) / slope == pytest.approx(smoother._sampled_lag_s(tau, dt), rel=1e-9)
-    assert smoother._sampled_lag_s(tau, 1e-6) == pytest.approx(tau, rel=1e-5)
 
 
 # ---------------------------------------------------------------- regression

@@ -65,6 +65,8 @@ class GyrocompassSimulator:
         self._loop = np.zeros(2)  # x, x'
         self._heading_lagged = 0.0
         self._rate_lagged = 0.0
+        self._target = 0.0  # the lag's inputs at the previous sample
+        self._rate = 0.0
         self._error = 0.0
 
     @property
@@ -82,8 +84,8 @@ class GyrocompassSimulator:
         e_ss = self._speed_error(truth)
         if self._last_t is None:  # a compass switched on long ago has settled
             self._loop[:] = ((1.0 - p.ballistic_fraction) * e_ss, 0.0)
-            self._heading_lagged = truth.heading_rad + p.bias_rad + e_ss
-            self._rate_lagged = truth.rate_body_rad_s[2]
+            self._heading_lagged = self._target = truth.heading_rad + p.bias_rad + e_ss
+            self._rate_lagged = self._rate = truth.rate_body_rad_s[2]
             dt = 0.0
         else:
             dt = truth.t_s - self._last_t
@@ -95,14 +97,30 @@ class GyrocompassSimulator:
         x += xd * dt
         self._loop[:] = (x, xd)
         self._error = p.bias_rad + p.ballistic_fraction * e_ss + x
-        target = truth.heading_rad + self._error
-        gain = 1.0 - math.exp(-dt / p.follow_up_tau_s) if p.follow_up_tau_s > 0 else 1.0
-        self._heading_lagged = wrap_pi(self._heading_lagged + gain * wrap_pi(target - self._heading_lagged))
-        self._rate_lagged += gain * (truth.rate_body_rad_s[2] - self._rate_lagged)
+        target, rate_in = truth.heading_rad + self._error, truth.rate_body_rad_s[2]
+        if dt > 0.0:
+            tau = p.follow_up_tau_s
+            self._heading_lagged = wrap_pi(target + follow_up_offset(
+                wrap_pi(self._heading_lagged - self._target), wrap_pi(target - self._target), dt, tau))
+            self._rate_lagged = rate_in + follow_up_offset(self._rate_lagged - self._rate, rate_in - self._rate, dt, tau)
+        self._target, self._rate = target, rate_in
         heading = quantise(wrap_2pi(self._heading_lagged + p.white_sigma_rad * rng.standard_normal()),
                            p.resolution_rad)
         rate = quantise(self._rate_lagged + p.rot_sigma_rad_s * rng.standard_normal(), p.rot_resolution_rad_s)
         return GyroOutput(truth.t_s, wrap_pi(heading), rate)
+
+
+def follow_up_offset(offset: float, change: float, dt: float, tau: float) -> float:
+    """y_k - x_k of the follow-up lag tau y' = x - y over one sample interval dt, its input ramped linearly
+    from x_{k-1} to x_k (first-order hold, exact): y_k - x_k = e^{-dt/tau} (y_{k-1} - x_{k-1})
+    - tau (x_k - x_{k-1})/dt (1 - e^{-dt/tau}), with offset = y_{k-1} - x_{k-1} and change = x_k - x_{k-1}.
+
+    The compass's follow-up is continuous: its output sampled at any rate lags a turn by tau r (on a
+    ramp, exactly), which is what the filter's measurement model assumes (updates: psi - tau r)."""
+    if tau <= 0.0:
+        return 0.0
+    decay = math.exp(-dt / tau)
+    return decay * offset - tau * change / dt * (1.0 - decay)
 
 
 def speed_error_gradient(north_speed_mps: float, lat_rad: float) -> float:

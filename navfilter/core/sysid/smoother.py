@@ -217,21 +217,11 @@ def _interp(t_grid, series: Series, fill=np.nan):
     return np.interp(t_grid, series.t_s, series.values)
 
 
-def _sampled_lag_s(tau_s: float, sample_interval_s: float) -> float:
-    """Delay of a first-order lag updated every dt on a ramp: y lags by dt / (e^{dt/tau} - 1) (-> tau as dt -> 0).
-
-    A lagged slow signal reads x(t) - lag x'(t), which is how the heading and ROT enter the smoother.
-    """
-    if tau_s <= 0.0:
-        return 0.0
-    return sample_interval_s / math.expm1(sample_interval_s / tau_s)
-
-
 def _smooth_heading(t_grid, m: TrialMeasurements, inst: Installation, gyro_error, jerk_psd):
     dt = t_grid[1] - t_grid[0]
     idx, keep = _grid_index(t_grid, m.heading_rad.t_s)
     corrected = wrap_pi(m.heading_rad.values - np.interp(m.heading_rad.t_s, t_grid, gyro_error))
-    lag = _sampled_lag_s(inst.gyro_follow_up_tau_s, float(np.median(np.diff(m.heading_rad.t_s))))
+    lag = inst.gyro_follow_up_tau_s  # a lagged slow signal reads x(t) - tau x'(t) (gyrocompass.follow_up_offset)
     obs = [(idx[keep], corrected[keep, None], inst.heading_sigma_rad, (1.0, -lag, 0.0))]
     if not m.rate_of_turn_rad_s.empty:
         ridx, rkeep = _grid_index(t_grid, m.rate_of_turn_rad_s.t_s)
