@@ -136,7 +136,8 @@ def _file(base: Path, ref: str) -> str | Path:
 
 
 def load_service_config(path: str | Path) -> ServiceConfig:
-    """``[vessel] [zenoh] [filter] [output] [timeouts_s] [daemon]`` of a daemon TOML, checked (ConfigError says what)."""
+    """``[vessel] [zenoh] [filter] [output] [timeouts_s] [daemon]`` of a daemon TOML, checked (ConfigError says
+    what)."""
     path = Path(path)
     try:
         data = read_toml(path)

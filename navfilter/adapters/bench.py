@@ -151,7 +151,8 @@ def _sensor_failures(tmp: Path, out) -> None:
                 f"position RMS {pos.rms:.2f} m in the failure window")
 
 
-def _monte_carlo(tmp: Path, out, runs: int, ship: str = "zeefakkel", sensors: str = "full", model: str = "auto") -> None:
+def _monte_carlo(tmp: Path, out, runs: int, ship: str = "zeefakkel", sensors: str = "full",
+                 model: str = "auto") -> None:
     out(f"\n== Monte-Carlo consistency: {runs} runs, {ship} 10/10 zig-zag, sensors {sensors}, model {model}, sea "
         "state 3, installation errors and the current's variation drawn from the filter's priors ==")
     nees_runs = {g: [] for g in evaluation.GROUP_DOF}

@@ -84,11 +84,13 @@ class ProcessNoise:
     heading_rad2_s: float = 1e-8
     model_accel_m2_s3: float = 2e-4  # surge/sway acceleration the model does not explain (gusts: the anemometer's
     # wind is held and low-passed; the wave drift's slow variation). Monte-Carlo NEES velocity 1.15 with 1e-4 (below
-    # its band), 1.44 with 2e-4; 5e-4 is consistent too but lets u follow the measurements instead of the force
-    # states, and the Mariner's GPS + log 300 s outage errors grow 2-5x (README)
+    # its band), 1.44 with 2e-4 (1.27 since the simulated compass lag is exact); 5e-4 is consistent too but lets u
+    # follow the measurements instead of the force states, and the Mariner's GPS + log 300 s outage errors grow 2-5x
+    # (README)
     model_yaw_accel_rad2_s3: float = 2e-7
     kinematic_accel_m2_s3: float = 4e-3  # constant-velocity model: manoeuvres are noise
-    kinematic_yaw_accel_rad2_s3: float = 4e-6
+    kinematic_yaw_accel_rad2_s3: float = 4e-6  # a zig-zag's turn-rate changes: kinematic ROT NEES 14.4 at 4e-7,
+    # 3.9 at 4e-6 (README)
     current_sigma_mps: float = 0.3  # tidal current: changes by ~0.1 m/s in 10 min
     current_tau_s: float = 3600.0
     gyro_bias_rad2_s: float = 1e-11

@@ -102,7 +102,8 @@ class GyrocompassSimulator:
             tau = p.follow_up_tau_s
             self._heading_lagged = wrap_pi(target + follow_up_offset(
                 wrap_pi(self._heading_lagged - self._target), wrap_pi(target - self._target), dt, tau))
-            self._rate_lagged = rate_in + follow_up_offset(self._rate_lagged - self._rate, rate_in - self._rate, dt, tau)
+            self._rate_lagged = rate_in + follow_up_offset(self._rate_lagged - self._rate, rate_in - self._rate,
+                                                           dt, tau)
         self._target, self._rate = target, rate_in
         heading = quantise(wrap_2pi(self._heading_lagged + p.white_sigma_rad * rng.standard_normal()),
                            p.resolution_rad)
