@@ -447,6 +447,11 @@ class Daemon:
         publisher.put(json.dumps(self.health_message(final)).encode())
 
 
+def _received(clock: Callable[[], float], sample: zenoh.Sample) -> tuple[float, str, bytes]:
+    """(arrival time, key, payload) of a sample, time-stamped now: what the main loop processes."""
+    return clock(), str(sample.key_expr), sample.payload.to_bytes()
+
+
 class _SleepingReceiver:
     """Idle strategy ``sleep``: zenoh's receiving thread time-stamps each sample and puts it on an unbounded
     queue (a callback with ``indirect=False``); the main loop blocks on the queue until a sample or a tick."""
@@ -458,7 +463,7 @@ class _SleepingReceiver:
         return zenoh.handlers.Callback(self._on_sample, indirect=False)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._queue.put((self._clock(), str(sample.key_expr), sample.payload.to_bytes()))
+        self._queue.put(_received(self._clock, sample))
 
     def attach(self, subscribers: list) -> None:
         """Nothing to keep: the callbacks fill the queue."""
@@ -516,7 +521,7 @@ class _SpinningReceiver:
                 sample = channel.try_recv()
                 if sample is not None:
                     channels.append(channels.pop(i))
-                    return self._clock(), str(sample.key_expr), sample.payload.to_bytes()
+                    return _received(self._clock, sample)
             if time.monotonic() >= deadline:
                 return None
 
@@ -531,7 +536,7 @@ class _SpinningReceiver:
                     break
                 if sample is None:
                     break
-                yield self._clock(), str(sample.key_expr), sample.payload.to_bytes()
+                yield _received(self._clock, sample)
 
     def waiting(self) -> None:
         """Unknown: zenoh's channel does not tell its length."""

@@ -65,7 +65,7 @@ class GyrocompassSimulator:
         self._loop = np.zeros(2)  # x, x'
         self._heading_lagged = 0.0
         self._rate_lagged = 0.0
-        self._target = 0.0  # the lag's inputs at the previous sample
+        self._target = 0.0  # the lag's inputs at the previous sample (set by every sample)
         self._rate = 0.0
         self._error = 0.0
 
@@ -84,8 +84,8 @@ class GyrocompassSimulator:
         e_ss = self._speed_error(truth)
         if self._last_t is None:  # a compass switched on long ago has settled
             self._loop[:] = ((1.0 - p.ballistic_fraction) * e_ss, 0.0)
-            self._heading_lagged = self._target = truth.heading_rad + p.bias_rad + e_ss
-            self._rate_lagged = self._rate = truth.rate_body_rad_s[2]
+            self._heading_lagged = truth.heading_rad + p.bias_rad + e_ss
+            self._rate_lagged = truth.rate_body_rad_s[2]
             dt = 0.0
         else:
             dt = truth.t_s - self._last_t
