@@ -131,6 +131,13 @@ def _add_ship_tools(sub):
     q.add_argument("--twin-screw", action="store_true")
     q.add_argument("--propulsion-model", choices=["I", "II"], default="I")
     q.add_argument("--speed", type=parse_speed, help="service speed (default: Froude number 0.2)")
+    for flag, text in (("--frontal-area", "frontal windage area, m^2 (default 0.7 B^2)"),
+                       ("--lateral-area", "lateral windage area, m^2 (default 0.08 L^2)"),
+                       ("--loa", "length over all, m (default 1.05 L)"),
+                       ("--lateral-centre", "centre of the lateral area forward of midships, m (default 0)")):
+        q.add_argument(flag, type=float, help=text)
+    q.add_argument("--vessel-type", help="Blendermann (1994) type of the wind-load coefficients, e.g. 'research "
+                   "vessel' (default: cargo vessel, loaded; the ship file's check lists the types)")
     q.add_argument("--out", type=Path, required=True)
     p = sub.add_parser("identify", help="identify the ship's coefficients from standard trials (Wulder's five steps)")
     p.add_argument("trials", type=Path, nargs="+", help="trial MCAPs (type from their metadata)")
@@ -266,9 +273,12 @@ def cmd_evaluate(args) -> int:
 def cmd_ship(args) -> int:
     from navfilter.adapters.sysid_io import from_particulars
 
+    given = {"frontal_area_m2": args.frontal_area, "lateral_area_m2": args.lateral_area, "length_oa_m": args.loa,
+             "lateral_centre_x_m": args.lateral_centre, "vessel_type": args.vessel_type}
     params = from_particulars(args.name, args.L, args.B, args.T, args.Cb, args.rudder_area, args.prop_diameter,
                               args.twin_screw, args.out, propulsion_model=args.propulsion_model,
-                              service_speed_mps=args.speed)
+                              service_speed_mps=args.speed,
+                              windage={k: v for k, v in given.items() if v is not None})
     print(f"wrote {args.out}: {params.name}, L = {params.hull.length_m:.1f} m, service speed "
           f"{params.service_speed_mps:.2f} m/s")
     return 0

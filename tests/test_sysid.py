@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from navfilter.adapters import sysid_io
-from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN, true_file_run
+from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN, WINDAGE, true_file_run
 from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship, read_toml, resolve_config
@@ -166,6 +166,20 @@ def test_from_particulars_writes_a_complete_commented_ship_file_the_simulator_ru
     assert params.rudder.c_r9 > 0 > params.rudder.c_v6  # + rudder turns the bow to starboard
 
 
+def test_windage_the_crew_knows_replaces_the_rules_of_thumb(tmp_path):
+    out = tmp_path / "zeefakkel_empirical.toml"
+    params = sysid_io.from_particulars(*PARTICULARS["zeefakkel"][:8], out, propulsion_model="II",
+                                       windage=WINDAGE["zeefakkel"])
+    assert params.windage == load_ship("zeefakkel").windage  # the bench gives the ship file's own windage
+    windage = tomllib.loads(out.read_text())["windage"]
+    assert windage["lateral_area_m2"] == 160.0 and windage["vessel_type"] == "research vessel"
+    assert "lateral_area_m2 = 160  # given" in out.read_text()
+    guessed = empirical.empirical_ship(*PARTICULARS["zeefakkel"][:8])[0]["windage"]
+    assert guessed["lateral_area_m2"] == pytest.approx(0.08 * 42.0**2)  # without it: 0.08 L^2
+    with pytest.raises(ValueError, match="unknown windage keys"):
+        empirical.empirical_ship(*PARTICULARS["zeefakkel"][:8], windage={"side_area": 1.0})
+
+
 def test_identified_ship_toml_replaces_values_in_place():
     text = '[hull]\nc_v1 = -0.01  # [1/m] Kijima\nc_v2 = 0.05  # [-]\n'
     out = sysid_io.identified_ship_toml(text, {"c_v1": -0.02}, {"c_v1": "identified, se 0.001"}, ["header"])
@@ -301,7 +315,7 @@ def identified(tmp_path_factory):
         particulars = PARTICULARS[ship_name]
         template_path = base / "empirical.toml"
         template = sysid_io.from_particulars(*particulars[:8], template_path, propulsion_model=particulars[8],
-                                             service_speed_mps=particulars[9])
+                                             service_speed_mps=particulars[9], windage=WINDAGE[ship_name])
         result = sysid_io.identify(paths, template_path, base / "identified.toml", report_dir=base / "report")
         out[ship_name] = (result, load_ship(ship_name), template, base / "report", paths)
     return out

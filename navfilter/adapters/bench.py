@@ -82,43 +82,62 @@ def _turn_starts(truth: dict) -> list[float]:
     return [float(s) for s in starts if abs(np.interp(s + 200, t, psi) - np.interp(s, t, psi)) > math.radians(90)]
 
 
+OUTAGE_SCENARIOS = (  # (ship, trial, rudder rad or None, duration s, straight approach s or None)
+    ("zeefakkel", "survey", None, 1500.0, None), ("mariner", "survey", None, 2600.0, None),
+    ("zeefakkel", "zigzag", math.radians(10), 930.0, 600.0),
+    ("zeefakkel", "turning-circle", math.radians(20), 930.0, 600.0),
+    ("mariner", "zigzag", math.radians(20), 930.0, 600.0),
+    ("mariner", "turning-circle", math.radians(35), 930.0, 600.0))
+"""The manoeuvring scenarios of the outage benchmark: seed 7, sea state 3, 8 m/s wind, 0.4 m/s current."""
+OUTAGE_KINDS = (("GPS 10 s", ("gps",), 10.0), ("GPS 60 s", ("gps",), 60.0), ("GPS 300 s", ("gps",), 300.0),
+                ("GPS+log 60 s", ("gps", "speed_log"), 60.0), ("GPS+log 300 s", ("gps", "speed_log"), 300.0))
+"""(label, devices withheld, length s) of every outage of the benchmark."""
+
+
+def outage_trial(tmp: Path, ship: str, trial: str, rudder, duration_s: float, approach_s) -> tuple[Path, float, float]:
+    """(MCAP, outage start s after the first message, trial span s) of one OUTAGE_SCENARIOS entry. Survey: the
+    outage starts 30 s before the second turn (the first turn calibrated log and current); zig-zag and turning
+    circle: at the end of the straight approach."""
+    path = simulate(tmp, f"{ship}-{trial}-out", ship_name=ship, trial=trial, rudder_rad=rudder or 0.35,
+                    sea_state=3, seed=7, wind=(8.0, math.radians(200)), current=(0.4, math.radians(45)),
+                    approach_s=approach_s, duration_s=duration_s)
+    truth = read_truth(path)
+    span = float(truth["t"][-1] - truth["t"][0])
+    if trial == "survey":
+        turns = _turn_starts(truth)
+        start = turns[1] - 30.0 if len(turns) > 1 else span / 2
+    else:
+        start = approach_s
+    return path, start, span
+
+
+def outage_end_error(path: Path, ship_file: str, model: str, devices, start_s: float,
+                     length_s: float) -> tuple[float, float]:
+    """(position error [m] at the end of the outage, the error grown during it |e(end) - e(start)|) with
+    ``devices`` withheld from ``start_s`` for ``length_s`` (times after the first message)."""
+    withhold = [Withhold(d, start_s, start_s + length_s) for d in devices]
+    est, err, _, truth = replay_errors(path, ship_file, model, withhold)
+    k0, k = np.searchsorted(est["t"] - truth["t"][0], (start_s, start_s + length_s)) - 1
+    return float(err["position"][k]), math.hypot(err["north"][k] - err["north"][k0], err["east"][k] - err["east"][k0])
+
+
 def _outages(tmp: Path, out) -> None:
     out("\n== outages during manoeuvres: position error at the end of the outage [m], model-based / kinematic ==")
     out("   survey: the outage starts 30 s before the second turn (the first turn calibrated log and current);")
     out("   zig-zag / turning circle: after a 600 s straight approach (log scale, offset and current cannot be")
     out("   told apart on a straight line, so these rows show how much a calibration manoeuvre matters)")
-    scenarios = [("zeefakkel", "survey", None, 1500.0, None), ("mariner", "survey", None, 2600.0, None),
-                 ("zeefakkel", "zigzag", math.radians(10), 930.0, 600.0),
-                 ("zeefakkel", "turning-circle", math.radians(20), 930.0, 600.0),
-                 ("mariner", "zigzag", math.radians(20), 930.0, 600.0),
-                 ("mariner", "turning-circle", math.radians(35), 930.0, 600.0)]
-    kinds = [("GPS 10 s", ("gps",), 10.0), ("GPS 60 s", ("gps",), 60.0), ("GPS 300 s", ("gps",), 300.0),
-             ("GPS+log 60 s", ("gps", "speed_log"), 60.0), ("GPS+log 300 s", ("gps", "speed_log"), 300.0)]
-    ratios = {label: [] for label, _, _ in kinds}
-    growth = {label: [] for label, _, _ in kinds}  # |e(end) - e(start)|: what dead reckoning added
-    for ship, trial, rudder, duration, approach in scenarios:
-        path = simulate(tmp, f"{ship}-{trial}-out", ship_name=ship, trial=trial, rudder_rad=rudder or 0.35,
-                        sea_state=3, seed=7, wind=(8.0, math.radians(200)), current=(0.4, math.radians(45)),
-                        approach_s=approach, duration_s=duration)
-        truth = read_truth(path)
-        span = truth["t"][-1] - truth["t"][0]
-        if trial == "survey":
-            turns = _turn_starts(truth)
-            start = turns[1] - 30.0 if len(turns) > 1 else span / 2
-        else:
-            start = approach
+    ratios = {label: [] for label, _, _ in OUTAGE_KINDS}
+    growth = {label: [] for label, _, _ in OUTAGE_KINDS}  # |e(end) - e(start)|: what dead reckoning added
+    for ship, trial, rudder, duration, approach in OUTAGE_SCENARIOS:
+        path, start, span = outage_trial(tmp, ship, trial, rudder, duration, approach)
         row = []
-        for label, devices, length in kinds:
+        for label, devices, length in OUTAGE_KINDS:
             if start + length > span - 1:
                 row.append(f"{label}: (trial too short)")
                 continue
             errs, grown = {}, {}
             for model in ("auto", "kinematic"):
-                withhold = [Withhold(d, start, start + length) for d in devices]
-                est, err, _, truth = replay_errors(path, ship, model, withhold)
-                k0, k = np.searchsorted(est["t"] - truth["t"][0], (start, start + length)) - 1
-                errs[model] = float(err["position"][k])
-                grown[model] = math.hypot(err["north"][k] - err["north"][k0], err["east"][k] - err["east"][k0])
+                errs[model], grown[model] = outage_end_error(path, ship, model, devices, start, length)
             ratios[label].append(errs["auto"] / errs["kinematic"])
             growth[label].append(grown["auto"] / grown["kinematic"])
             row.append(f"{label}: {errs['auto']:.1f} / {errs['kinematic']:.1f}")
@@ -126,7 +145,7 @@ def _outages(tmp: Path, out) -> None:
     # acceptance (issue 3): median over all the manoeuvring scenarios of the table (fixed seeds, every row).
     # After a short outage the error is mostly the one it started with (the GPS's coloured error, which no
     # filter can see), so the error grown during the outage is printed beside it
-    for label, devices, _ in kinds:
+    for label, devices, _ in OUTAGE_KINDS:
         if ratios[label]:
             target = 1 / 3 if "speed_log" in devices else 1 / 2
             median = statistics.median(ratios[label])

@@ -2,10 +2,11 @@
 
 `navfilter bench identify` simulates a day of standard trials for each ship (sea state 3, a current
 and a 5 m/s wind, full sensor suite), writes an empirical ship file from the main particulars,
-identifies the ship from the trials' NMEA sentences (navfilter identify), and replays fixed-seed
-GPS-outage scenarios with the true, the identified and the empirical ship file. It prints the
-position error at the end of each outage and the ratio identified / true (issue 5 acceptance:
-at most 1.2), and the Williamson validation of every model: track error on reaching the final
+identifies the ship from the trials' NMEA sentences (navfilter identify), and replays the ship's rows of
+the GPS-outage benchmark of ``navfilter bench accuracy`` (survey, zig-zag and turning circle; GPS 10, 60
+and 300 s, GPS and log 60 and 300 s) with the true, the identified and the empirical ship file. It
+prints the position error at the end of each outage, the ratio identified / true per row and the mean
+end error over the GPS rows identified / true (issue 5 acceptance: at most 1.2), and the Williamson validation of every model: track error on reaching the final
 course and at the end of the trial (issue 5: 0.05 L), heading RMS. Beside them, the true ship file
 run on the simulator's own disturbances (its wind record, current and the sea state's mean wave
 drift), which no trials team knows: the floor the validation can reach. Nothing here asserts.
@@ -14,15 +15,15 @@ drift), which no trials team knows: the floor the validation can reach. Nothing 
 from __future__ import annotations
 
 import math
+import statistics
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from navfilter.adapters import sysid_io
-from navfilter.adapters.bench import _turn_starts, replay_errors, simulate
+from navfilter.adapters.bench import OUTAGE_KINDS, OUTAGE_SCENARIOS, outage_end_error, outage_trial, simulate
 from navfilter.adapters.mcap.trial_log import read_truth
-from navfilter.adapters.replay import Withhold
 from navfilter.config import load_ship, resolve_config
 from navfilter.core.disturbances import waves
 from navfilter.core.ship.params import ShipParams
@@ -34,12 +35,15 @@ PARTICULARS = {  # name, L, B, T, C_B, rudder area (each), propeller D, twin scr
     "zeefakkel": ("Zeefakkel", 42.0, 7.5, 2.22, 383.0 / (42.0 * 7.5 * 2.22), 1.04, 1.2, True, "II", 4.63),
     "mariner": ("Mariner", 160.93, 23.17, 7.47, 16622.0 / (160.93 * 23.17 * 7.47), 20.0, 6.7, False, "I", 7.7175),
 }
+WINDAGE = {  # what the crew reads off the general arrangement: areas, length over all, centre, Blendermann type
+    "zeefakkel": {"frontal_area_m2": 40.0, "lateral_area_m2": 160.0, "length_oa_m": 44.0, "lateral_centre_x_m": 2.0,
+                  "vessel_type": "research vessel"},
+    "mariner": {"frontal_area_m2": 400.0, "lateral_area_m2": 2000.0, "length_oa_m": 171.8, "lateral_centre_x_m": -10.0,
+                "vessel_type": "cargo vessel, loaded"},
+}
 TRIAL_PLAN = (("square", 20), ("natural-stop", 0), ("gradual-stop", 0), ("acceleration", 0), ("turning-circle", 35),
               ("turning-circle", -15), ("zigzag", 10), ("zigzag", -20), ("williamson", 20))
 TRIAL_DAY = {"sea_state": 3, "wind": (5.0, math.radians(240.0)), "current": (0.4, math.radians(45.0))}
-OUTAGE_SCENARIOS = {  # ship -> (trial, rudder, duration s); the outage starts 30 s before the second turn
-    "zeefakkel": ("survey", 0.35, 1500.0), "mariner": ("survey", 0.35, 2600.0)}
-OUTAGE_LENGTHS_S = (60.0, 300.0)
 
 
 def simulate_trial_day(tmp: Path, ship_name: str) -> list[Path]:
@@ -56,7 +60,7 @@ def identify_from_trial_day(tmp: Path, ship_name: str, report_dir: Path | None =
     particulars = PARTICULARS[ship_name]
     empirical = tmp / f"{ship_name}-empirical.toml"
     sysid_io.from_particulars(*particulars[:8], empirical, propulsion_model=particulars[8],
-                              service_speed_mps=particulars[9])
+                              service_speed_mps=particulars[9], windage=WINDAGE[ship_name])
     identified = tmp / f"{ship_name}-identified.toml"
     trials = simulate_trial_day(tmp, ship_name)
     result = sysid_io.identify(trials, empirical, identified, report_dir=report_dir)
@@ -99,30 +103,36 @@ def williamson_rows(ship_name: str, result, williamson_path: Path) -> dict[str, 
             "empirical (template)": runs["template"]}
 
 
-def outage_errors(tmp: Path, ship_name: str, ship_files: dict[str, Path]) -> dict[float, dict[str, float]]:
-    """{outage length: {ship file label: position error [m] at the end of the GPS outage}} on the ship's
-    fixed-seed outage scenario (the GPS-outage rows of ``navfilter bench accuracy``)."""
-    trial, rudder, duration = OUTAGE_SCENARIOS[ship_name]
-    path = simulate(tmp, f"{ship_name}-{trial}-outage", ship_name=ship_name, trial=trial, rudder_rad=rudder,
-                    sea_state=3, seed=7, wind=(8.0, math.radians(200)), current=(0.4, math.radians(45)),
-                    duration_s=duration)
-    start = _turn_starts(read_truth(path))[1] - 30.0
-    errors: dict[float, dict[str, float]] = {}
-    for length in OUTAGE_LENGTHS_S:
-        errors[length] = {}
-        for label, ship_file in ship_files.items():
-            est, err, _, truth = replay_errors(path, str(ship_file), "auto", [Withhold("gps", start, start + length)])
-            k = int((est["t"] - truth["t"][0] < start + length).sum()) - 1
-            errors[length][label] = float(err["position"][k])
+def outage_errors(tmp: Path, ship_name: str, ship_files: dict[str, Path]) -> dict[tuple[str, str], dict[str, float]]:
+    """{(trial, outage label): {ship file label: position error [m] at the end of the outage}}: the rows of the
+    GPS-outage benchmark of ``navfilter bench accuracy`` (bench.OUTAGE_SCENARIOS, bench.OUTAGE_KINDS) that are
+    this ship's, the model-based filter run with each ship file."""
+    errors: dict[tuple[str, str], dict[str, float]] = {}
+    for ship, trial, rudder, duration, approach in OUTAGE_SCENARIOS:
+        if ship != ship_name:
+            continue
+        path, start, span = outage_trial(tmp, ship, trial, rudder, duration, approach)
+        for label, devices, length in OUTAGE_KINDS:
+            if start + length <= span - 1:
+                errors[trial, label] = {name: outage_end_error(path, str(f), "auto", devices, start, length)[0]
+                                        for name, f in ship_files.items()}
     return errors
+
+
+def outage_summary(errors: dict[tuple[str, str], dict[str, float]], gps_and_log: bool) -> tuple[float, float, int]:
+    """(mean end error identified / true, median of the rows' ratios, rows) over the GPS-only rows or the
+    GPS + log rows: the accuracy lost on the benchmark (issue 5 acceptance: at most 20 % on the GPS rows)."""
+    rows = [row for (_, label), row in errors.items() if label.startswith("GPS+log") == gps_and_log]
+    mean = sum(r["identified"] for r in rows) / max(sum(r["true"] for r in rows), 1e-9)
+    return mean, statistics.median(r["identified"] / max(r["true"], 1e-9) for r in rows), len(rows)
 
 
 def bench_identify(ships=("zeefakkel", "mariner"), out=print) -> None:
     out("== GPS outage with the identified ship file (issue 5): position error at the end of the outage [m] ==")
     out("   identification day: " + ", ".join(f"{t} {r:+d}°" if r else t for t, r in TRIAL_PLAN)
         + f"; sea state {TRIAL_DAY['sea_state']}, wind {TRIAL_DAY['wind'][0]:.0f} m/s, current "
-        f"{TRIAL_DAY['current'][0]:.1f} m/s; outage scenario: survey, sea state 3, wind 8 m/s, seed 7, "
-        "GPS withheld from 30 s before the second turn")
+        f"{TRIAL_DAY['current'][0]:.1f} m/s; empirical file from the main particulars and the windage (WINDAGE); "
+        "outage rows: those of `navfilter bench accuracy --parts outages` (seed 7, sea state 3, 8 m/s wind)")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for ship_name in ships:
@@ -138,8 +148,13 @@ def bench_identify(ships=("zeefakkel", "mariner"), out=print) -> None:
                     f"{run.end_track_error_m / length:6.3f}  {math.degrees(run.heading_rms_rad):5.2f} deg  "
                     f"(final course {final_s:.0f} s, end {end_s:.0f} s)")
             files = {"true": resolve_config("ships", ship_name), "identified": identified, "empirical": empirical}
-            for length, row in outage_errors(tmp, ship_name, files).items():
-                ratio = row["identified"] / max(row["true"], 1e-9)
-                out(f"{ship_name:10s} GPS {length:4.0f} s: true {row['true']:6.1f}  identified {row['identified']:6.1f}"
-                    f"  empirical {row['empirical']:6.1f}   identified/true {ratio:.2f} "
-                    f"({'within' if ratio <= 1.2 else 'OUTSIDE'} the 20 % allowance)")
+            errors = outage_errors(tmp, ship_name, files)
+            for (trial, label), row in errors.items():
+                out(f"{ship_name:10s} {trial:15s} {label:14s}: true {row['true']:6.1f}  identified "
+                    f"{row['identified']:6.1f}  empirical {row['empirical']:6.1f}   identified/true "
+                    f"{row['identified'] / max(row['true'], 1e-9):.2f}")
+            for gps_and_log in (False, True):
+                mean, median, n = outage_summary(errors, gps_and_log)
+                verdict = f" ({'within' if mean <= 1.2 else 'OUTSIDE'} the 20 % allowance)" if not gps_and_log else ""
+                out(f"{ship_name:10s} {'GPS + log' if gps_and_log else 'GPS'} outages, {n} rows: mean end error "
+                    f"identified / true {mean:.2f}{verdict}; median of the rows' ratios {median:.2f}")

@@ -48,11 +48,12 @@ def resistance_n(length_m, beam_m, draught_m, block_coefficient, speed_mps, dens
 def empirical_ship(name: str, length_m: float, beam_m: float, draught_m: float, block_coefficient: float,
                    rudder_area_m2: float, propeller_diameter_m: float, twin_screw: bool,
                    propulsion_model: str = "I", service_speed_mps: float | None = None,
-                   rudder_aspect_ratio: float = 1.6, vessel_type: str = "cargo vessel, loaded"):
+                   rudder_aspect_ratio: float = 1.6, windage: dict | None = None):
     """(mapping, comments): a complete ship file from main particulars by the empirical route (module docstring).
 
     ``rudder_area_m2`` is per rudder; a twin-screw ship gets two rudders. Without a service speed,
-    Fn = 0.20 is assumed (U = 0.2 sqrt(g L)).
+    Fn = 0.20 is assumed (U = 0.2 sqrt(g L)). ``windage`` gives any of the [windage] keys the crew knows
+    (areas from the general arrangement, Blendermann vessel type); the rest are rules of thumb.
     """
     if propulsion_model not in ("I", "II"):
         raise ValueError("propulsion_model must be 'I' (rpm) or 'II' (torque and pitch)")
@@ -151,9 +152,14 @@ def empirical_ship(name: str, length_m: float, beam_m: float, draught_m: float, 
             "lateral_area_m2": (0.08 * length_m**2, "assumed 0.08 L^2"),
             "length_oa_m": (1.05 * length_m, "assumed 1.05 L"),
             "lateral_centre_x_m": (0.0, "assumed midships"),
-            "vessel_type": (vessel_type, "Blendermann (1994) type"),
+            "vessel_type": ("cargo vessel, loaded", "Blendermann (1994) type, assumed"),
         },
     }
+    unknown = set(windage or {}) - set(entries["windage"])
+    if unknown:
+        raise ValueError(f"unknown windage keys {sorted(unknown)}; expected {sorted(entries['windage'])}")
+    for key, value in (windage or {}).items():
+        entries["windage"][key] = (value, "given")
     mapping = {section: {k: _plain(v) for k, (v, _) in keys.items()} for section, keys in entries.items()}
     comments = {section: {k: note for k, (_, note) in keys.items()} for section, keys in entries.items()}
     return mapping, comments

@@ -17,8 +17,12 @@ Wind: steps 2-4 run twice when there is a square. The first pass is for calm air
 wind that closes the first-pass model's equations on the square's legs
 (:func:`validation.fit_steady_wind`) is then taken off u', v', r' of every trial
 (:func:`without_wind_load`) and steps 2-4 run again from the template, step 4 now with one
-constant load per trial and equation (the mean of what the one wind does not explain: gusts, wave
-drift). The heading harmonics of the first pass are dropped in the second: in a zig-zag the
+constant load per trial in sway and yaw (the mean of what the one wind does not explain: gusts, wave
+drift) and none in surge: there the mean wave drift is small (sea state 3: ~1e-4 m/s^2) while a
+constant is nearly collinear with the steady turn's c_u1 v r and c_u8 F sin(delta), and took part of
+the turn's speed loss (the identified Zeefakkel's steady-turn speed at 20 deg rudder was +1.2-1.5 %,
+with no surge constant -0.8 to -1.1 %; its Williamson end error 0.46 / 0.80 L became 0.14 / 0.09 L on
+seed sets 10-18 / 110-118). The heading harmonics of the first pass are dropped in the second: in a zig-zag the
 heading swings with the rudder, so they take up rudder and hull terms (on the simulator's exact
 states, Zeefakkel zig-zags and turning circles in sea state 3, they moved c_r9 by -16 %, c_u8 by -15 %).
 """
@@ -33,7 +37,7 @@ import numpy as np
 from navfilter.core.ship.params import ShipParams
 
 from .regression import FitResult, fit_coefficients
-from .regressors import (CONSTANT_LOADS, LOAD_HARMONICS, identify_manoeuvring, identify_propulsion,
+from .regressors import (LOAD_HARMONICS, identify_manoeuvring, identify_propulsion,
                          identify_resistance, with_coefficients)
 from .signals import Signals, TrialData, lowpass, prepare_signals
 from .validation import (APPROACH_AVERAGE_S, CALM, STRAIGHT_RATE_RAD_S, Prediction, fit_steady_wind, predict,
@@ -41,7 +45,8 @@ from .validation import (APPROACH_AVERAGE_S, CALM, STRAIGHT_RATE_RAD_S, Predicti
 
 STEP_TRIALS = {1: ("square",), 2: ("natural-stop",), 3: ("gradual-stop", "acceleration"),
                4: ("turning-circle", "zigzag"), 5: ("williamson",)}
-SECOND_PASS_LOADS = CONSTANT_LOADS  # with the wind known, a constant per trial (harmonics would absorb rudder terms)
+SECOND_PASS_LOADS = {"surge": (), "sway": (0,), "yaw": (0,)}  # with the wind known: a constant per trial in sway
+# and yaw (harmonics would absorb rudder terms), none in surge (module docstring)
 WIND_PASSES = 2  # steps 2-4 once in calm air, then again with the wind the square needs for that model
 
 

@@ -24,7 +24,6 @@ HULL_NAMES = ("c_u1", "c_u2", "c_u3", "c_u4", "c_v1", "c_v2", "c_v3", "c_v4", "c
 RUDDER_NAMES = ("c_u8", "c_v6", "c_r9")
 PROPULSION_NAMES = ("c_u5", "c_u6", "c_u7")
 LOAD_HARMONICS = {"surge": (0, 1), "sway": (0, 1), "yaw": (0, 1, 2)}
-CONSTANT_LOADS = {"surge": (0,), "sway": (0,), "yaw": (0,)}
 
 
 def _speed(params: ShipParams, s: Signals) -> np.ndarray:
@@ -151,10 +150,6 @@ def manoeuvring_targets(params: ShipParams, s: Signals) -> dict[str, np.ndarray]
     resistance = sum(coefficient(params, n) * x for n, x in _resistance_terms(s).items())
     ratio = params.hull.surge_mass_kg / params.hull.sway_mass_kg
     return {"surge": s.du - resistance - _propulsion_accel(params, s), "sway": s.dv + ratio * s.u * s.r, "yaw": s.dr}
-
-
-LOAD_HARMONICS = {"surge": (0, 1), "sway": (0, 1), "yaw": (0, 1, 2)}
-CONSTANT_LOADS = {"surge": (0,), "sway": (0,), "yaw": (0,)}
 
 
 def identify_manoeuvring(params: ShipParams, signals: list[Signals],
