@@ -359,7 +359,8 @@ def test_williamson_validation(identified, ship_name):
     0.05 L at the end of the trial: not even the true ship file gets there (wind gusts, wave drift and
     GPS error over 6-13 minutes open loop); what holds is asserted here and the README gives the figures.
     On reaching the final course, over two seed sets (10-18 here, 110-118): true file 0.03-0.11 L,
-    identified 0.06-0.29 L, empirical 0.84-5.96 L; heading RMS of the identified model 0.5-2.3 deg."""
+    identified 0.05-0.17 L, empirical 0.72-6.07 L (seeds 10-18); heading RMS of the identified model
+    0.7-1.5 deg."""
     result, truth = identified[ship_name][:2]
     length = truth.length_m
     (runs,) = result.identification.validation.values()

@@ -1,15 +1,16 @@
 """Benchmark: the navigation filter with an identified ship file against the filter with the true one.
 
 `navfilter bench identify` simulates a day of standard trials for each ship (sea state 3, a current
-and a 5 m/s wind, full sensor suite), writes an empirical ship file from the main particulars,
-identifies the ship from the trials' NMEA sentences (navfilter identify), and replays the ship's rows of
-the GPS-outage benchmark of ``navfilter bench accuracy`` (survey, zig-zag and turning circle; GPS 10, 60
-and 300 s, GPS and log 60 and 300 s) with the true, the identified and the empirical ship file. It
-prints the position error at the end of each outage, the ratio identified / true per row and the mean
-end error over the GPS rows identified / true (issue 5 acceptance: at most 1.2), and the Williamson validation of every model: track error on reaching the final
-course and at the end of the trial (issue 5: 0.05 L), heading RMS. Beside them, the true ship file
-run on the simulator's own disturbances (its wind record, current and the sea state's mean wave
-drift), which no trials team knows: the floor the validation can reach. Nothing here asserts.
+and a 5 m/s wind, full sensor suite), writes an empirical ship file from the main particulars and
+the windage, identifies the ship from the trials' NMEA sentences (navfilter identify), and prints the
+Williamson validation of every model: track error on reaching the final course and at the end of
+the trial (issue 5: 0.05 L), heading RMS; beside them the true ship file run on the simulator's own
+disturbances (its wind record, current and the sea state's mean wave drift), which no trials team
+knows: the floor the validation can reach. It then replays the ship's rows of the GPS-outage
+benchmark of ``navfilter bench accuracy`` (survey, zig-zag and turning circle; GPS 10, 60 and 300 s,
+GPS and log 60 and 300 s) with the true, the identified and the empirical ship file, and prints the
+position error at the end of each outage, the ratio identified / true per row and the mean end error
+over the GPS rows identified / true (issue 5 acceptance: at most 1.2). Nothing here asserts.
 """
 
 from __future__ import annotations
@@ -103,10 +104,11 @@ def williamson_rows(ship_name: str, result, williamson_path: Path) -> dict[str, 
             "empirical (template)": runs["template"]}
 
 
-def outage_errors(tmp: Path, ship_name: str, ship_files: dict[str, Path]) -> dict[tuple[str, str], dict[str, float]]:
+def outage_errors(tmp: Path, ship_name: str, ship_files: dict[str, Path],
+                  on_row=lambda key, row: None) -> dict[tuple[str, str], dict[str, float]]:
     """{(trial, outage label): {ship file label: position error [m] at the end of the outage}}: the rows of the
     GPS-outage benchmark of ``navfilter bench accuracy`` (bench.OUTAGE_SCENARIOS, bench.OUTAGE_KINDS) that are
-    this ship's, the model-based filter run with each ship file."""
+    this ship's, the model-based filter run with each ship file; ``on_row(key, row)`` as each row is done."""
     errors: dict[tuple[str, str], dict[str, float]] = {}
     for ship, trial, rudder, duration, approach in OUTAGE_SCENARIOS:
         if ship != ship_name:
@@ -116,6 +118,7 @@ def outage_errors(tmp: Path, ship_name: str, ship_files: dict[str, Path]) -> dic
             if start + length <= span - 1:
                 errors[trial, label] = {name: outage_end_error(path, str(f), "auto", devices, start, length)[0]
                                         for name, f in ship_files.items()}
+                on_row((trial, label), errors[trial, label])
     return errors
 
 
@@ -148,11 +151,11 @@ def bench_identify(ships=("zeefakkel", "mariner"), out=print) -> None:
                     f"{run.end_track_error_m / length:6.3f}  {math.degrees(run.heading_rms_rad):5.2f} deg  "
                     f"(final course {final_s:.0f} s, end {end_s:.0f} s)")
             files = {"true": resolve_config("ships", ship_name), "identified": identified, "empirical": empirical}
-            errors = outage_errors(tmp, ship_name, files)
-            for (trial, label), row in errors.items():
-                out(f"{ship_name:10s} {trial:15s} {label:14s}: true {row['true']:6.1f}  identified "
+            def show(key, row):
+                out(f"{ship_name:10s} {key[0]:15s} {key[1]:14s}: true {row['true']:6.1f}  identified "
                     f"{row['identified']:6.1f}  empirical {row['empirical']:6.1f}   identified/true "
                     f"{row['identified'] / max(row['true'], 1e-9):.2f}")
+            errors = outage_errors(tmp, ship_name, files, on_row=show)
             for gps_and_log in (False, True):
                 mean, median, n = outage_summary(errors, gps_and_log)
                 verdict = f" ({'within' if mean <= 1.2 else 'OUTSIDE'} the 20 % allowance)" if not gps_and_log else ""
