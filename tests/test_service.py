@@ -120,8 +120,9 @@ class Listener:
         return json.loads(self.health[-1][1])["counters"]["samples"] if self.health else 0
 
 
-def replay_states(path, options):
-    outputs, _, _ = run_replay(path, load_ship("zeefakkel"), load_sensor_suite("full"), options)
+def replay_states(path, options, fusion_delay_s=0.5):
+    outputs, _, _ = run_replay(path, load_ship("zeefakkel"), load_sensor_suite("full"), options,
+                               fusion_delay_s=fusion_delay_s)
     return [{"t": o.t_s, **o.values} for o in outputs if o.kind == "state"]
 
 
@@ -447,9 +448,12 @@ def live_bursts(seconds: float):
 def test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_replay(tmp_path):
     """Live bursts in real time, TAG-blocked with the wall-clock time they are sent at (a time-synchronised
     gateway), arrival on the daemon's clock; GPS stopped 4-9 s. Reference: a recording (its own arrival
-    clock) replayed."""
-    kill_s, restore_s, end_s, timeout_s = 4.0, 9.0, 14.0, 2.0
-    toml, client, port = write_configs(tmp_path, "liveship", "arrival", f"[timeouts_s]\nposition = {timeout_s}\n")
+    clock) replayed. Both fuse 2 s behind their clocks: a sample that reaches the daemon or the recorder later
+    than the fusion delay is fused by a rewind, but the states already published without it are not sent again,
+    so they differ from the replay's (seen once on a loaded 2-core host with the default 0.5 s: 3.5e-6 rad)."""
+    kill_s, restore_s, end_s, timeout_s, delay_s = 4.0, 9.0, 14.0, 2.0, 2.0
+    toml, client, port = write_configs(tmp_path, "liveship", "arrival",
+                                       f"fusion_delay_s = {delay_s}\n[timeouts_s]\nposition = {timeout_s}\n")
     prefix = "nav/liveship"
     daemon = Daemon(toml)
     recorder = navfilter("record", "--out", tmp_path / "live.mcap", "--zenoh", client, "--vessel", "liveship")
@@ -496,8 +500,9 @@ def test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_
     timed_out = [t for t, status in gps if status == "timed_out"]
     assert timed_out and last_fix + timeout_s - 0.05 < min(timed_out) < last_fix + timeout_s + 0.6
     assert gps[-1][1] == "ok" and health[-1]["mode"] == "full"
-    reference = {round(s["t"], 1): s for s in replay_states(tmp_path / "live.mcap", load_service_config(toml)
-                                                            .filter_options())}
+    config = load_service_config(toml)
+    assert config.fusion_delay_s == delay_s
+    reference = {round(s["t"], 1): s for s in replay_states(tmp_path / "live.mcap", config.filter_options(), delay_s)}
     # the daemon's clock carried on predicting after the last sample; the replay ends with its flush
     pairs = [(s, reference.get(round(s["t"], 1))) for s in states if s["t"] <= max(reference) + 0.05]
     assert len(pairs) >= len(states) - 15 and all(ref is not None for _, ref in pairs)
