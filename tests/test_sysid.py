@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from navfilter.adapters import sysid_io
-from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN, WINDAGE, true_file_run
+from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN, known_windage, true_file_run
 from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship, read_toml, resolve_config
@@ -169,7 +169,7 @@ def test_from_particulars_writes_a_complete_commented_ship_file_the_simulator_ru
 def test_windage_the_crew_knows_replaces_the_rules_of_thumb(tmp_path):
     out = tmp_path / "zeefakkel_empirical.toml"
     params = sysid_io.from_particulars(*PARTICULARS["zeefakkel"][:8], out, propulsion_model="II",
-                                       windage=WINDAGE["zeefakkel"])
+                                       windage=known_windage("zeefakkel"))
     assert params.windage == load_ship("zeefakkel").windage  # the bench gives the ship file's own windage
     windage = tomllib.loads(out.read_text())["windage"]
     assert windage["lateral_area_m2"] == 160.0 and windage["vessel_type"] == "research vessel"
@@ -315,7 +315,7 @@ def identified(tmp_path_factory):
         particulars = PARTICULARS[ship_name]
         template_path = base / "empirical.toml"
         template = sysid_io.from_particulars(*particulars[:8], template_path, propulsion_model=particulars[8],
-                                             service_speed_mps=particulars[9], windage=WINDAGE[ship_name])
+                                             service_speed_mps=particulars[9], windage=known_windage(ship_name))
         result = sysid_io.identify(paths, template_path, base / "identified.toml", report_dir=base / "report")
         out[ship_name] = (result, load_ship(ship_name), template, base / "report", paths)
     return out

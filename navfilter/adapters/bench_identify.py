@@ -15,6 +15,7 @@ over the GPS rows identified / true (issue 5 acceptance: at most 1.2). Nothing h
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 import tempfile
@@ -36,12 +37,14 @@ PARTICULARS = {  # name, L, B, T, C_B, rudder area (each), propeller D, twin scr
     "zeefakkel": ("Zeefakkel", 42.0, 7.5, 2.22, 383.0 / (42.0 * 7.5 * 2.22), 1.04, 1.2, True, "II", 4.63),
     "mariner": ("Mariner", 160.93, 23.17, 7.47, 16622.0 / (160.93 * 23.17 * 7.47), 20.0, 6.7, False, "I", 7.7175),
 }
-WINDAGE = {  # what the crew reads off the general arrangement: areas, length over all, centre, Blendermann type
-    "zeefakkel": {"frontal_area_m2": 40.0, "lateral_area_m2": 160.0, "length_oa_m": 44.0, "lateral_centre_x_m": 2.0,
-                  "vessel_type": "research vessel"},
-    "mariner": {"frontal_area_m2": 400.0, "lateral_area_m2": 2000.0, "length_oa_m": 171.8, "lateral_centre_x_m": -10.0,
-                "vessel_type": "cargo vessel, loaded"},
-}
+
+
+def known_windage(ship_name: str) -> dict:
+    """The [windage] a crew reads off the general arrangement (areas, length over all, centre, Blendermann
+    type): here the ship file's own, the one thing of the template not guessed from the main particulars."""
+    return dataclasses.asdict(load_ship(ship_name).windage)
+
+
 TRIAL_PLAN = (("square", 20), ("natural-stop", 0), ("gradual-stop", 0), ("acceleration", 0), ("turning-circle", 35),
               ("turning-circle", -15), ("zigzag", 10), ("zigzag", -20), ("williamson", 20))
 TRIAL_DAY = {"sea_state": 3, "wind": (5.0, math.radians(240.0)), "current": (0.4, math.radians(45.0))}
@@ -61,7 +64,7 @@ def identify_from_trial_day(tmp: Path, ship_name: str, report_dir: Path | None =
     particulars = PARTICULARS[ship_name]
     empirical = tmp / f"{ship_name}-empirical.toml"
     sysid_io.from_particulars(*particulars[:8], empirical, propulsion_model=particulars[8],
-                              service_speed_mps=particulars[9], windage=WINDAGE[ship_name])
+                              service_speed_mps=particulars[9], windage=known_windage(ship_name))
     identified = tmp / f"{ship_name}-identified.toml"
     trials = simulate_trial_day(tmp, ship_name)
     result = sysid_io.identify(trials, empirical, identified, report_dir=report_dir)
@@ -134,7 +137,7 @@ def bench_identify(ships=("zeefakkel", "mariner"), out=print) -> None:
     out("== GPS outage with the identified ship file (issue 5): position error at the end of the outage [m] ==")
     out("   identification day: " + ", ".join(f"{t} {r:+d}°" if r else t for t, r in TRIAL_PLAN)
         + f"; sea state {TRIAL_DAY['sea_state']}, wind {TRIAL_DAY['wind'][0]:.0f} m/s, current "
-        f"{TRIAL_DAY['current'][0]:.1f} m/s; empirical file from the main particulars and the windage (WINDAGE); "
+        f"{TRIAL_DAY['current'][0]:.1f} m/s; empirical file from the main particulars and the windage (known_windage); "
         "outage rows: those of `navfilter bench accuracy --parts outages` (seed 7, sea state 3, 8 m/s wind)")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
