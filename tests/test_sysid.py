@@ -280,6 +280,44 @@ def test_the_wind_that_closes_the_square_is_found(ship_name):
     assert calm_air[0] < 0.01  # the ship's own air drag is not taken for wind
 
 
+def _read_trial_data(path, label, kind, max_pitch_ratio):
+    metadata, measurements, installation = sysid_io.read_trial(path, max_pitch_ratio)
+    return signals.TrialData(label, kind, smoother.smooth_trial(measurements, installation),
+                             float(metadata["t_execute_s"]), installation.log_lever_arm_m, installation.log_lag_s,
+                             installation.anemometer_lever_arm_m, installation.anemometer_lag_s)
+
+
+def test_the_anemometer_gives_identification_the_true_wind_the_filter_uses(tmp_path):
+    """The true wind formed from MWV (apparent wind + the ship's velocity over ground at the masthead, lag and
+    tilt undone, turned by the heading) against the simulator's wind record, in a zig-zag (the apparent wind
+    swings with the heading, so a missing ship velocity or a wrong rotation shows at once). What is left is
+    the device's own error, which the filter does not estimate either: its 3 % scale and 2 deg offset
+    (full.toml) on a ~12 m/s apparent wind, ~0.4 m/s."""
+    current = (0.4 * math.cos(math.radians(45)), 0.4 * math.sin(math.radians(45)))
+    path = _simulate(tmp_path, "zeefakkel", "zigzag", 10, sea_state=3, wind=(8.0, math.radians(240.0)),
+                     current=(0.4, math.radians(45.0)), seed=3)
+    trial = _read_trial_data(path, "zz", "zigzag", 1.0)
+    s = signals.prepare_signals(trial, current, 0.0, 0.25, 20.0, 1.0)
+    truth = read_truth(path)
+    speed, from_rad = truth["wind_speed_mps"], truth["wind_from_rad"]
+    true_n = regression.zero_phase_lowpass(-speed * np.cos(from_rad), truth["t"][1] - truth["t"][0], 0.25)
+    true_e = regression.zero_phase_lowpass(-speed * np.sin(from_rad), truth["t"][1] - truth["t"][0], 0.25)
+    error = np.hypot(s.wind_north_mps - np.interp(s.t_s, truth["t"], true_n),
+                     s.wind_east_mps - np.interp(s.t_s, truth["t"], true_e))
+    assert np.sqrt(np.mean(error**2)) < 0.6 and error.max() < 1.2
+    at = validation.measured_wind(s)
+    k = len(s.t_s) // 2
+    assert at(s.t_s[k])[0] == pytest.approx(math.hypot(s.wind_north_mps[k], s.wind_east_mps[k]))
+    true_from = math.atan2(-np.interp(s.t_s[k], truth["t"], true_e), -np.interp(s.t_s[k], truth["t"], true_n))
+    assert math.degrees(wrap_pi(at(s.t_s[k])[1] - true_from)) == pytest.approx(0.0, abs=5.0)  # the FROM direction
+
+    result = identify.identify_ship(load_ship("zeefakkel"), [trial])  # every trial has the anemometer: its wind
+    assert result.wind_source == "anemometer" and result.wind[0] == pytest.approx(8.0, rel=0.1)
+    no_anemometer = replace(trial, smoothed=replace(trial.smoothed, apparent_wind_x_mps=None, apparent_wind_y_mps=None))
+    result = identify.identify_ship(load_ship("zeefakkel"), [no_anemometer])
+    assert result.wind_source == "calm" and any("no anemometer" in m for m in result.messages)
+
+
 def test_final_course_is_where_the_heading_settles():
     heading = np.radians(np.concatenate([np.linspace(0, 180, 100), 180 + 8 * np.exp(-np.arange(50) / 5.0)]))
     k = validation.final_course_index(heading)
@@ -289,9 +327,7 @@ def test_final_course_is_where_the_heading_settles():
 def test_missing_trials_are_named_and_keep_the_template(tmp_path):
     template = ship_from_mapping(empirical.empirical_ship(*PARTICULARS["zeefakkel"])[0])
     path = _simulate(tmp_path, "zeefakkel", "zigzag", 10, sea_state=0)
-    metadata, measurements, installation = sysid_io.read_trial(path, template.propulsion.max_pitch_ratio)
-    trial = signals.TrialData("zz", "zigzag", smoother.smooth_trial(measurements, installation),
-                               float(metadata["t_execute_s"]), installation.log_lever_arm_m, installation.log_lag_s)
+    trial = _read_trial_data(path, "zz", "zigzag", template.propulsion.max_pitch_ratio)
     result = identify.identify_ship(template, [trial])
     text = "\n".join(result.messages)
     for needle in ("no square trial", "no natural-stop trial", "no gradual-stop / acceleration trial",
@@ -329,9 +365,10 @@ def test_square_gives_current_rudder_offset_and_the_days_wind(identified, ship_n
     speed, set_rad = TRIAL_DAY["current"]
     assert math.hypot(current[0] - speed * math.cos(set_rad), current[1] - speed * math.sin(set_rad)) < 0.03
     assert math.degrees(result.identification.rudder_offset_rad) == pytest.approx(0.5, abs=0.15)  # full.toml offset
-    wind_speed, wind_from = result.identification.wind  # it also stands for the wave drift (same side)
-    assert wind_speed == pytest.approx(TRIAL_DAY["wind"][0], rel=0.4)
-    assert abs(math.degrees(wrap_pi(wind_from - TRIAL_DAY["wind"][1]))) < 20.0
+    assert result.identification.wind_source == "anemometer"  # the full suite has one on every trial
+    wind_speed, wind_from = result.identification.wind  # its mean true wind
+    assert wind_speed == pytest.approx(TRIAL_DAY["wind"][0], rel=0.1)
+    assert abs(math.degrees(wrap_pi(wind_from - TRIAL_DAY["wind"][1]))) < 5.0
 
 
 @pytest.mark.slow
@@ -355,12 +392,11 @@ def test_well_excited_coefficients_are_within_15_percent_of_the_truth(identified
 @pytest.mark.slow
 @pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
 def test_williamson_validation(identified, ship_name):
-    """Open loop from execute on the measured inputs, with the square's current and wind. The issue asks
-    0.05 L at the end of the trial: not even the true ship file gets there (wind gusts, wave drift and
-    GPS error over 6-13 minutes open loop); what holds is asserted here and the README gives the figures.
-    On reaching the final course, over two seed sets (10-18 here, 110-118): true file 0.03-0.11 L,
-    identified 0.05-0.17 L, empirical 0.72-6.07 L (seeds 10-18); heading RMS of the identified model
-    0.7-1.5 deg."""
+    """Open loop from execute on the measured inputs, with the square's current and the anemometer's wind.
+    The issue asks 0.05 L at the end of the trial: not even the true ship file gets there (wind gusts, wave
+    drift and GPS error over 6-13 minutes open loop); what holds is asserted here and the README gives the
+    figures. On reaching the final course, over two seed sets (10-18 here, 110-118): true file 0.04-0.10 L,
+    identified 0.06-0.35 L, empirical 0.66-6.09 L; heading RMS of the identified model 0.6-2.6 deg."""
     result, truth = identified[ship_name][:2]
     length = truth.length_m
     (runs,) = result.identification.validation.values()

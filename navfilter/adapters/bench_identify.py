@@ -73,7 +73,7 @@ def identify_from_trial_day(tmp: Path, ship_name: str, report_dir: Path | None =
 
 def true_file_run(result, truth: ShipParams, truth_record: dict | None = None) -> validation.Prediction:
     """The true ship file over the Williamson trial exactly as the identified one was run: from execute, on
-    the square's current and the wind the square gives this model. With ``truth_record`` (the trial's truth,
+    the square's current and the anemometer's wind (or, without one, the wind the square gives this model). With ``truth_record`` (the trial's truth,
     read_truth) it runs instead on the simulator's own disturbances: the recorded true wind, the true current
     and the mean wave drift of the trial day's sea state (waves from the wind's direction, as simulated)."""
     ident = result.identification
@@ -82,8 +82,11 @@ def true_file_run(result, truth: ShipParams, truth_record: dict | None = None) -
     start = int(np.searchsorted(s.t_s, ident.validation[label]["identified"].t_s[0]))
     average = round(validation.APPROACH_AVERAGE_S)
     if truth_record is None:
-        square = [ident.signals[t] for t in ident.steps[0].trials]
-        wind = validation.fit_steady_wind(truth, square, ident.current_ne_mps)
+        if ident.wind_source == "anemometer":
+            wind = validation.measured_wind(s)
+        else:
+            square = [ident.signals[t] for t in ident.steps[0].trials]
+            wind = validation.fit_steady_wind(truth, square, ident.current_ne_mps)
         return validation.predict(truth, s, start, ident.current_ne_mps, wind, average_samples=average)
     t = truth_record["t"]
     speed, from_rad = truth_record["wind_speed_mps"], np.unwrap(truth_record["wind_from_rad"])
@@ -102,7 +105,7 @@ def williamson_rows(ship_name: str, result, williamson_path: Path) -> dict[str, 
     truth = load_ship(ship_name)
     (runs,) = result.identification.validation.values()
     return {"true file, the simulator's own disturbances": true_file_run(result, truth, read_truth(williamson_path)),
-            "true file, square current and wind": true_file_run(result, truth),
+            f"true file, square current and {result.identification.wind_source} wind": true_file_run(result, truth),
             "identified": runs["identified"], "template + steps 2-3": runs["template + steps 2-3"],
             "empirical (template)": runs["template"]}
 

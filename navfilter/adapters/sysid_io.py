@@ -24,6 +24,7 @@ from navfilter.adapters.nmea0183.to_measurement import to_measurements
 from navfilter.config import load_sensor_suite, load_ship, resolve_config
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind
+from navfilter.core.sensors import anemometer
 from navfilter.core.ship.params import ShipParams, ship_from_mapping
 from navfilter.core.sysid import empirical
 from navfilter.core.sysid import identify as steps
@@ -57,7 +58,9 @@ def installation_for(suite, latitude_rad: float) -> Installation:
         log_lag_s=log.smoothing_tau_s if log is not None else 0.0,
         latitude_rad=latitude_rad, gyro_speed_corrected=gyro.speed_corrected,
         gyro_ballistic_fraction=gyro.ballistic_fraction, gyro_schuler_period_s=gyro.schuler_period_s,
-        gyro_damping_ratio=gyro.damping_ratio, gyro_follow_up_tau_s=gyro.follow_up_tau_s)
+        gyro_damping_ratio=gyro.damping_ratio, gyro_follow_up_tau_s=gyro.follow_up_tau_s,
+        **({"anemometer_lever_arm_m": tuple(suite.anemometer.lever_arm_m),
+            "anemometer_lag_s": suite.anemometer.smoothing_tau_s} if suite.anemometer is not None else {}))
 
 
 def read_trial(path: str | Path, max_pitch_ratio: float) -> tuple[dict[str, str], TrialMeasurements, Installation]:
@@ -73,7 +76,7 @@ def read_trial(path: str | Path, max_pitch_ratio: float) -> tuple[dict[str, str]
                   math.radians(float(metadata.get("datum_lon_deg", 4.0))))
     columns: dict[str, dict[float, float]] = {name: {} for name in (
         "lat", "lon", "vn", "ve", "heading", "rot", "log_u", "log_v", "roll", "pitch", "rudder", "rps", "pitch_ratio",
-        "torque")}
+        "torque", "wind_x", "wind_y")}
     devices = dict(item.split("=", 1) for item in metadata.get("devices", "").split(",") if "=" in item)
     for message in iter_messages(path):
         if not message.topic.startswith(NMEA_TOPIC_PREFIX):
@@ -96,14 +99,15 @@ def read_trial(path: str | Path, max_pitch_ratio: float) -> tuple[dict[str, str]
         heading_rad=_series(columns["heading"]), rate_of_turn_rad_s=_series(columns["rot"]),
         log_longitudinal_mps=_series(columns["log_u"]), log_transverse_mps=_series(columns["log_v"]),
         roll_rad=_series(columns["roll"]), pitch_rad=_series(columns["pitch"]), rudder_rad=_series(columns["rudder"]),
-        rps=_series(columns["rps"]), pitch_ratio=_series(columns["pitch_ratio"]), torque_nm=_series(columns["torque"]))
+        rps=_series(columns["rps"]), pitch_ratio=_series(columns["pitch_ratio"]), torque_nm=_series(columns["torque"]),
+        apparent_wind_x_mps=_series(columns["wind_x"]), apparent_wind_y_mps=_series(columns["wind_y"]))
     return metadata, measurements, installation_for(suite, datum.lat_rad)
 
 
 _DEVICE_OF_KIND = {  # which suite device a measurement must come from (a VRU's PASHR heading is not the gyro's)
     Kind.POSITION: "gps", Kind.GROUND_VELOCITY: "gps", Kind.HEADING: "gyrocompass", Kind.RATE_OF_TURN: "gyrocompass",
     Kind.WATER_SPEED: "speed_log", Kind.ATTITUDE: "vru", Kind.RUDDER: "rudder", Kind.SHAFT: "propulsion",
-    Kind.TORQUE: "propulsion"}
+    Kind.TORQUE: "propulsion", Kind.WIND: "anemometer"}
 
 
 def _collect(columns, m, max_pitch_ratio: float) -> None:
@@ -131,6 +135,8 @@ def _collect(columns, m, max_pitch_ratio: float) -> None:
             columns["pitch_ratio"][t] = v["pitch_percent"] / 100.0 * max_pitch_ratio
     elif m.kind is Kind.TORQUE and v.get("shaft", 1.0) == 1.0:
         columns["torque"][t] = v["torque_nm"]
+    elif m.kind is Kind.WIND and not v.get("true_wind"):
+        columns["wind_x"][t], columns["wind_y"][t] = anemometer.apparent_air_velocity(v["speed_mps"], v["angle_rad"])
 
 
 # ---------------------------------------------------------------- ship files
@@ -253,8 +259,9 @@ def identify(trial_paths: Iterable[str | Path], template_path: str | Path, out_p
         metadata, measurements, installation = read_trial(path, template.propulsion.max_pitch_ratio)
         execute = metadata.get("t_execute_s")
         trials.append(TrialData(path.stem, kind or metadata.get("trial", ""), smooth_trial(measurements, installation),
-                                      float(execute) if execute else None, installation.log_lever_arm_m,
-                                      installation.log_lag_s))
+                                float(execute) if execute else None, installation.log_lever_arm_m,
+                                installation.log_lag_s, installation.anemometer_lever_arm_m,
+                                installation.anemometer_lag_s))
     result = steps.identify_ship(template, trials, progress=lambda m, f: report(m, 0.5 + 0.4 * f))
     values, notes = _identified_values(result)
     header = [f"{template.name}: coefficients identified from {len(paths)} standard trials (navfilter identify,",

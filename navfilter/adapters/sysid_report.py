@@ -103,9 +103,8 @@ def write_report(result: steps.Identification, trials: list[TrialData], report_d
                   f"{_fmt(f['condition_number'], 3)} |")
     md += ["", "## Validation (Williamson turns): open-loop prediction on the measured inputs", "",
            "From the smoothed state at execute (u, v, r averaged over the 20 s before), on the measured rudder "
-           "(offset removed) and shaft, with the square's current and the wind each model needs to hold the "
-           "square's legs (navfilter.core.sysid.validation): identified "
-           f"{_wind_text(result.wind)}, template {_wind_text(result.template_wind)}. 'final course' is the first "
+           f"(offset removed) and shaft, with the square's current and {_wind_sentence(result)}. "
+           "'final course' is the first "
            "moment the heading stays within 5° of its final value (the end of the turn proper).", "",
            "| trial | model | on final course / L | its heading RMS | end of trial / L | heading RMS | max track error |",
            "|---|---|---|---|---|---|---|"]
@@ -144,7 +143,8 @@ def write_report(result: steps.Identification, trials: list[TrialData], report_d
                "messages": result.messages, "current_ne_mps": list(result.current_ne_mps),
                "rudder_offset_rad": result.rudder_offset_rad,
                "step1": square.values if square is not None else {}, "coefficients": rows, "fits": _fit_rows(result),
-               "validation": figures, "wind_identified": list(result.wind), "wind_template": list(result.template_wind),
+               "validation": figures, "wind_source": result.wind_source,
+               "wind_identified": list(result.wind), "wind_template": list(result.template_wind),
                "predictions": {label: {m: {"end_track_error_m": p.end_track_error_m,
                                            "heading_rms_rad": p.heading_rms_rad} for m, p in runs.items()}
                                for label, runs in result.predictions.items()}}
@@ -155,6 +155,16 @@ def write_report(result: steps.Identification, trials: list[TrialData], report_d
 
 def _wind_text(wind) -> str:
     return f"{wind[0]:.1f} m/s from {math.degrees(wind[1]) % 360:.0f}°"
+
+
+def _wind_sentence(result: steps.Identification) -> str:
+    if result.wind_source == "anemometer":
+        return (f"the wind the anemometer measured, as the filter uses it (mean {_wind_text(result.wind)}); the "
+                "regressions had the same wind load taken off")
+    if result.wind_source == "calm":
+        return "no wind load (no anemometer, no square)"
+    return ("the wind each model needs to hold the square's legs (no anemometer; navfilter.core.sysid.validation): "
+            f"identified {_wind_text(result.wind)}, template {_wind_text(result.template_wind)}")
 
 
 def _json_number(value):

@@ -13,17 +13,23 @@ Every step is a linear least-squares problem (eq. 2.2.19) solved by
 zero-phase low-pass of states and inputs. Coefficients a step cannot see keep the template value
 and are reported; a missing trial type leaves its coefficients at the template with a message.
 
-Wind: steps 2-4 run twice when there is a square. The first pass is for calm air; the one true
-wind that closes the first-pass model's equations on the square's legs
+Wind, with an anemometer on every trial: its true wind over ground (signals.measured_wind, formed as
+the filter forms it) acts through the ship file's windage; that load is taken off u', v', r' of every
+trial before steps 2-4, which run once, step 4 with one constant load per trial in sway and yaw and
+none in surge (below), and the predictions run on the measured wind. The filter then meets the same
+wind load it was identified with (the ship's own air drag is part of it); the mean wave drift is left
+to the per-trial constants in sway and yaw and to the fit.
+
+Wind, without an anemometer on every trial: steps 2-4 run twice when there is a square. The first
+pass is for calm air; the one true wind that closes the first-pass model's equations on the square's legs
 (:func:`validation.fit_steady_wind`) is then taken off u', v', r' of every trial
 (:func:`without_wind_load`) and steps 2-4 run again from the template, step 4 now with one
 constant load per trial in sway and yaw (the mean of what the one wind does not explain: gusts, wave
 drift) and none in surge: there the mean wave drift is small (sea state 3: ~1e-4 m/s^2) while a
 constant is nearly collinear with the steady turn's c_u1 v r and c_u8 F sin(delta), and took part of
-the turn's speed loss (the identified Zeefakkel's steady-turn speed at 20 deg rudder was +1.2-1.5 %,
-with no surge constant -0.8 to -1.1 %; its Williamson end error 0.46 / 0.80 L became 0.14 / 0.09 L on
-seed sets 10-18 / 110-118). The heading harmonics of the first pass are dropped in the second: in a zig-zag the
-heading swings with the rudder, so they take up rudder and hull terms (on the simulator's exact
+the turn's speed loss (with the square's wind, the identified Zeefakkel's steady-turn speed at 20 deg
+rudder was +1.2-1.5 %, with no surge constant -0.8 to -1.1 %). The heading harmonics of the first
+pass are dropped in the second: in a zig-zag the heading swings with the rudder, so they take up rudder and hull terms (on the simulator's exact
 states, Zeefakkel zig-zags and turning circles in sea state 3, they moved c_r9 by -16 %, c_u8 by -15 %).
 """
 
@@ -40,8 +46,8 @@ from .regression import FitResult, fit_coefficients
 from .regressors import (LOAD_HARMONICS, identify_manoeuvring, identify_propulsion,
                          identify_resistance, with_coefficients)
 from .signals import Signals, TrialData, lowpass, prepare_signals
-from .validation import (APPROACH_AVERAGE_S, CALM, STRAIGHT_RATE_RAD_S, Prediction, fit_steady_wind, predict,
-                         wind_accelerations)
+from .validation import (APPROACH_AVERAGE_S, CALM, STRAIGHT_RATE_RAD_S, Prediction, fit_steady_wind, measured_wind,
+                         predict, wind_accelerations)
 
 STEP_TRIALS = {1: ("square",), 2: ("natural-stop",), 3: ("gradual-stop", "acceleration"),
                4: ("turning-circle", "zigzag"), 5: ("williamson",)}
@@ -75,8 +81,10 @@ class Identification:
     messages: list[str]
     predictions: dict[str, dict[str, Prediction]]  # every trial, the same runs
     signals: dict[str, Signals] = field(default_factory=dict)  # the low-passed signals the steps and runs used
-    wind: tuple[float, float] = CALM  # (speed m/s, from rad) fitted on the square with the identified model
+    wind: tuple[float, float] = CALM  # (speed m/s, from rad) fitted on the square with the identified model, or
+    # the anemometer's mean true wind
     template_wind: tuple[float, float] = CALM  # the same with the template
+    wind_source: str = "square"  # "anemometer" (measured wind on every trial), "square" (fitted) or "calm"
 
 
 # ---------------------------------------------------------------- step 1: square
@@ -205,19 +213,39 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
                                log_v, log_k)
 
     signals = {t.label: signals_of(t) for t in trials}
+    current_of = {t.label: per_trial_current.get(t.label, current) for t in trials}
     square_signals = [signals[t.label] for t in by_kind[1]]
-    wind = CALM
-    for _ in range(WIND_PASSES if square_signals else 1):
-        loaded = {label: without_wind_load(template, s, current, wind) for label, s in signals.items()}
-        params, pass_steps, pass_messages = _steps_2_to_4(template, by_kind, loaded, report,
-                                                          LOAD_HARMONICS if wind == CALM else SECOND_PASS_LOADS)
-        if square_signals:
-            wind = fit_steady_wind(params, square_signals, current) or CALM
+    if signals and all(s.has_measured_wind for s in signals.values()):
+        wind_source = "anemometer"
+        measured = {label: measured_wind(s) for label, s in signals.items()}
+        loaded = {label: without_wind_load(template, s, current_of[label], measured[label])
+                  for label, s in signals.items()}
+        params, pass_steps, pass_messages = _steps_2_to_4(template, by_kind, loaded, report, SECOND_PASS_LOADS)
+        wind = template_wind = mean_wind(signals.values())
+        winds = {"identified": measured, "template": measured, "template + steps 2-3": measured}
+    else:
+        lacking = [label for label, s in signals.items() if not s.has_measured_wind]
+        if len(lacking) < len(signals):
+            messages.append(f"wind: {', '.join(lacking)} without anemometer data: the wind is fitted on the square "
+                            "for every trial")
+        wind_source = "square" if square_signals else "calm"
+        wind = CALM
+        for _ in range(WIND_PASSES if square_signals else 1):
+            loaded = {label: without_wind_load(template, s, current_of[label], wind) for label, s in signals.items()}
+            params, pass_steps, pass_messages = _steps_2_to_4(template, by_kind, loaded, report,
+                                                              LOAD_HARMONICS if wind == CALM else SECOND_PASS_LOADS)
+            if square_signals:
+                wind = fit_steady_wind(params, square_signals, current) or CALM
+        template_wind = (fit_steady_wind(template, square_signals, current) or CALM) if square_signals else CALM
+        if not square_signals:
+            messages.append("step 5: no square trial and no anemometer — no wind load estimated, the predictions "
+                            "are for calm air")
+        surge_only = _surge_steps_only(template, pass_steps)
+        surge_wind = (fit_steady_wind(surge_only, square_signals, current) or CALM) if square_signals else CALM
+        winds = {model: {label: w for label in signals}
+                 for model, w in (("identified", wind), ("template", template_wind), ("template + steps 2-3", surge_wind))}
     steps += pass_steps
     messages += pass_messages
-    template_wind = (fit_steady_wind(template, square_signals, current) or CALM) if square_signals else CALM
-    if not square_signals:
-        messages.append("step 5: no square trial — no wind load estimated, the predictions are for calm air")
 
     report("step 5: validation (Williamson turns) and predictions of every trial", 0.8)
     predictions = {}
@@ -225,25 +253,37 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
     for t in trials:
         s = signals[t.label]
         start = start_index(t, s)
-        trial_current = per_trial_current.get(t.label, current)
         predictions[t.label] = {
-            "identified": predict(params, s, start, trial_current, wind, average_samples=average),
-            "template": predict(template, s, start, trial_current, template_wind, average_samples=average)}
+            "identified": predict(params, s, start, current_of[t.label], winds["identified"][t.label],
+                                  average_samples=average),
+            "template": predict(template, s, start, current_of[t.label], winds["template"][t.label],
+                                average_samples=average)}
     checked = by_kind[5]
     if not checked:
         messages.append("step 5: no Williamson trial — the identified model is not validated")
-    surge_only = with_coefficients(template, {n: c.value for step in pass_steps if step.step in (2, 3)
-                                              for fit in step.fits.values() for n, c in fit.coefficients.items()})
-    surge_wind = (fit_steady_wind(surge_only, square_signals, current) or CALM) if square_signals else CALM
+    surge_only = _surge_steps_only(template, pass_steps)
     for t in checked:  # how much of the gain is steps 2-3 (speed) and how much step 4 (turning)
         s = signals[t.label]
-        predictions[t.label]["template + steps 2-3"] = predict(surge_only, s, start_index(t, s),
-                                                                per_trial_current.get(t.label, current), surge_wind,
+        predictions[t.label]["template + steps 2-3"] = predict(surge_only, s, start_index(t, s), current_of[t.label],
+                                                                winds["template + steps 2-3"][t.label],
                                                                 average_samples=average)
     steps.append(StepResult(5, "validation (Williamson turns)", [t.label for t in checked], {}, []))
     report("done", 1.0)
     return Identification(params, template, steps, current, offset, {t.label: predictions[t.label] for t in checked},
-                          messages, predictions, signals, wind, template_wind)
+                          messages, predictions, signals, wind, template_wind, wind_source)
+
+
+def _surge_steps_only(template: ShipParams, pass_steps: list[StepResult]) -> ShipParams:
+    """The template with only steps 2-3 (resistance, propulsion) applied."""
+    return with_coefficients(template, {n: c.value for step in pass_steps if step.step in (2, 3)
+                                        for fit in step.fits.values() for n, c in fit.coefficients.items()})
+
+
+def mean_wind(signals) -> tuple[float, float]:
+    """(speed, from) of the mean of the anemometer's true wind vectors over all samples of ``signals``."""
+    north = float(np.mean(np.concatenate([s.wind_north_mps for s in signals])))
+    east = float(np.mean(np.concatenate([s.wind_east_mps for s in signals])))
+    return math.hypot(north, east), math.atan2(-east, -north)
 
 
 def _steps_2_to_4(template: ShipParams, by_kind, signals: dict[str, Signals], report, harmonics):

@@ -25,6 +25,8 @@ class TrialData:
     t_execute_s: float | None = None
     log_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     log_lag_s: float = 0.0  # the speed log's smoothing time constant
+    anemometer_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    anemometer_lag_s: float = 0.0  # the anemometer's smoothing time constant
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,12 @@ class Signals:
     rps: np.ndarray
     pitch: np.ndarray
     torque: np.ndarray
+    wind_north_mps: np.ndarray | None = None  # true wind over ground (NED, toward) from the anemometer; None
+    wind_east_mps: np.ndarray | None = None  # without one
+
+    @property
+    def has_measured_wind(self) -> bool:
+        return self.wind_north_mps is not None
 
 
 def lowpass(trial: SmoothedTrial, cutoff_rad_s: float, x: np.ndarray) -> np.ndarray:
@@ -71,12 +79,35 @@ def prepare_signals(trial: TrialData, current_ne, rudder_offset_rad: float, cuto
     stride = max(1, round(every_s / dt))
     trim = int(round(trim_s / dt))
     pick = slice(trim, len(s.t_s) - trim, stride)
+    wind = {name: w[pick] for name, w in zip(("wind_north_mps", "wind_east_mps"), measured_wind(trial, lp))}
     return Signals(
         t_s=s.t_s[pick], north_m=lp(s.north_m)[pick], east_m=lp(s.east_m)[pick], heading_rad=lp(s.heading_rad)[pick],
         u=lp(u)[pick], v=lp(v)[pick], r=lp(s.r_rad_s)[pick], du=lp(du)[pick], dv=lp(dv)[pick],
         dr=lp(s.r_dot_rad_s2)[pick], roll=lp(s.roll_rad)[pick], rudder=lp(s.rudder_rad - rudder_offset_rad)[pick],
-        rps=lp(s.rps)[pick], pitch=lp(s.pitch_ratio)[pick], torque=lp(s.torque_nm)[pick])
+        rps=lp(s.rps)[pick], pitch=lp(s.pitch_ratio)[pick], torque=lp(s.torque_nm)[pick], **wind)
+
+
+def measured_wind(trial: TrialData, lp) -> tuple[np.ndarray, ...]:
+    """(north, east) of the true wind over ground (toward, m/s) from the anemometer, or () without one.
+
+    The filter's formation (navfilter.core.filter.wind_input) on the low-passed signals: the levelled
+    apparent air velocity h, its lag undone (h + tau h'), plus the sensor's ground velocity in body axes
+    (R^T v_ground + r e_z x l, the roll-rate term is wave-band and low-passed away), turned to NED by the
+    heading."""
+    s = trial.smoothed
+    if s.apparent_wind_x_mps is None:
+        return ()
+    dt = float(s.t_s[1] - s.t_s[0])
+    tau = trial.anemometer_lag_s
+    h_x, h_y = lp(s.apparent_wind_x_mps), lp(s.apparent_wind_y_mps)
+    g_x, g_y = s.ground_velocity_at(trial.anemometer_lever_arm_m)
+    w_x, w_y = h_x + tau * np.gradient(h_x, dt) + lp(g_x), h_y + tau * np.gradient(h_y, dt) + lp(g_y)
+    heading = lp(s.heading_rad)
+    ch, sh = np.cos(heading), np.sin(heading)
+    return w_x * ch - w_y * sh, w_x * sh + w_y * ch
 
 
 def concat(signals: list[Signals]) -> Signals:
-    return Signals(**{name: np.concatenate([getattr(s, name) for s in signals]) for name in Signals.__dataclass_fields__})
+    """One Signals of several trials end to end (the measured wind only if every trial has it)."""
+    names = [n for n in Signals.__dataclass_fields__ if all(getattr(s, n) is not None for s in signals)]
+    return Signals(**{name: np.concatenate([getattr(s, name) for s in signals]) for name in names})

@@ -17,6 +17,9 @@ forward with a Kalman filter, backward with the RTS smoother (Rauch, Tung & Stri
   recursion (same measurement times and noise).
 * Water-relative velocity: [u, v] = R(psi)^T (v_ground - v_current); body accelerations
   u' = a_x + v r, v' = a_y - u r, with a the ground acceleration in body axes.
+* Anemometer (when fitted): its apparent air velocity interpolated onto the grid and levelled (the
+  roll and pitch tilt of its plane undone); the true wind is formed from it in
+  :func:`navfilter.core.sysid.signals.prepare_signals`, after the low-pass.
 
 Gyrocompass speed error (the device model of ``navfilter.core.sensors.gyrocompass``, Gelb 1974 ch. 6):
 e_ss = -atan(V_N / (R_e Omega cos lat)), e = k_b e_ss + x, x'' + 2 zeta w0 x' + w0^2 x = w0^2 (1 - k_b) e_ss.
@@ -32,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from navfilter.core.angles import wrap_pi
+from navfilter.core.sensors import anemometer
 from navfilter.core.sensors.common import body_to_ned
 from navfilter.core.sensors.gyrocompass import steady_speed_error_rad
 
@@ -69,6 +73,8 @@ class TrialMeasurements:
     rps: Series
     pitch_ratio: Series
     torque_nm: Series
+    apparent_wind_x_mps: Series = EMPTY  # anemometer: air velocity past the sensor in its plane (toward), body x
+    apparent_wind_y_mps: Series = EMPTY  # ... and y; EMPTY without an anemometer
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,8 @@ class Installation:
     gyro_schuler_period_s: float = 5064.0
     gyro_damping_ratio: float = 0.5
     gyro_follow_up_tau_s: float = 0.0
+    anemometer_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    anemometer_lag_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -112,6 +120,8 @@ class SmoothedTrial:
     log_longitudinal_mps: np.ndarray  # at the log, NaN where there is no log
     log_transverse_mps: np.ndarray
     gyro_error_rad: np.ndarray  # the compass error removed from the heading
+    apparent_wind_x_mps: np.ndarray | None = None  # anemometer, tilt removed (heading-level axes); None: none fitted
+    apparent_wind_y_mps: np.ndarray | None = None
 
     def water_velocity(self, current_ne_mps=(0.0, 0.0)):
         """(u, v, u', v') at the reference point for a constant current [north, east] m/s.
@@ -291,4 +301,16 @@ def smooth_trial(m: TrialMeasurements, inst: Installation, dt_s: float = 0.2,
         accel_east_mps2=acc[:, 1], r_rad_s=r, r_dot_rad_s2=r_dot, roll_rad=_interp(t_grid, m.roll_rad, 0.0),
         rudder_rad=_interp(t_grid, m.rudder_rad, 0.0), rps=_interp(t_grid, m.rps, 0.0), pitch_ratio=pitch_ratio,
         torque_nm=_interp(t_grid, m.torque_nm, 0.0), log_longitudinal_mps=_interp(t_grid, m.log_longitudinal_mps),
-        log_transverse_mps=_interp(t_grid, m.log_transverse_mps), gyro_error_rad=gyro_error)
+        log_transverse_mps=_interp(t_grid, m.log_transverse_mps), gyro_error_rad=gyro_error,
+        **_level_apparent_wind(t_grid, m))
+
+
+def _level_apparent_wind(t_grid, m: TrialMeasurements) -> dict:
+    """The anemometer's apparent air velocity on the grid in heading-level axes (its plane's roll and pitch
+    tilt undone, anemometer.level_air_velocity); nothing without an anemometer."""
+    if m.apparent_wind_x_mps.empty:
+        return {}
+    level = np.vectorize(anemometer.level_air_velocity)
+    h_x, h_y = level(_interp(t_grid, m.apparent_wind_x_mps), _interp(t_grid, m.apparent_wind_y_mps),
+                     _interp(t_grid, m.roll_rad, 0.0), _interp(t_grid, m.pitch_rad, 0.0))
+    return {"apparent_wind_x_mps": h_x, "apparent_wind_y_mps": h_y}

@@ -2,7 +2,8 @@
 
 A trials engineer validates a model by running it from the measured state at the start of the
 manoeuvre on the measured rudder and shaft, with the current of step 1 and the environmental load
-of the day. Without an anemometer the load is estimated from the square (Wulder §2.2.3: the square
+of the day. With an anemometer that is the measured true wind (:func:`measured_wind`) on the ship
+file's windage, as in the filter. Without one the load is estimated from the square (Wulder §2.2.3: the square
 "also averages out wind"): on its straight legs the ship is in equilibrium, so what the model lacks,
 
     a_meas - f(x, inputs) = tau_wind(V_W, beta_W; x) / m   (per equation, m = m+m_x, m+m_y, I_z+J_z),
@@ -93,10 +94,25 @@ def _masses(params: ShipParams) -> np.ndarray:
 
 
 def wind_accelerations(params: ShipParams, s, current_ne, wind) -> np.ndarray:
-    """(n, 3) accelerations [u', v', r'] of the wind load along signals ``s`` (rows of eq. 2.2.17)."""
-    loads = np.array([wind_load(params, s.heading_rad[k], s.u[k], s.v[k], current_ne, wind)
+    """(n, 3) accelerations [u', v', r'] of the wind load along signals ``s`` (rows of eq. 2.2.17); ``wind``
+    (speed, from) or a function of time giving it (e.g. :func:`measured_wind`)."""
+    wind_at = wind if callable(wind) else (lambda t_s: wind)
+    loads = np.array([wind_load(params, s.heading_rad[k], s.u[k], s.v[k], current_ne, wind_at(s.t_s[k]))
                       for k in range(len(s.t_s))]).reshape(-1, 3)
     return loads / _masses(params)
+
+
+def measured_wind(s):
+    """t -> (speed m/s, from rad) of the anemometer's true wind along signals ``s`` (its north and east
+    components interpolated), or None when ``s`` has no anemometer."""
+    if not s.has_measured_wind:
+        return None
+
+    def at(t_s: float) -> tuple[float, float]:
+        north, east = float(np.interp(t_s, s.t_s, s.wind_north_mps)), float(np.interp(t_s, s.t_s, s.wind_east_mps))
+        return math.hypot(north, east), math.atan2(-east, -north)
+
+    return at
 
 
 def model_accelerations(params: ShipParams, s, rows: np.ndarray) -> np.ndarray:
