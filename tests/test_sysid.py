@@ -313,9 +313,26 @@ def test_the_anemometer_gives_identification_the_true_wind_the_filter_uses(tmp_p
 
     result = identify.identify_ship(load_ship("zeefakkel"), [trial])  # every trial has the anemometer: its wind
     assert result.wind_source == "anemometer" and result.wind[0] == pytest.approx(8.0, rel=0.1)
-    no_anemometer = replace(trial, smoothed=replace(trial.smoothed, apparent_wind_x_mps=None, apparent_wind_y_mps=None))
-    result = identify.identify_ship(load_ship("zeefakkel"), [no_anemometer])
+    no_anemometer = replace(trial, label="zz-without", smoothed=replace(trial.smoothed, apparent_wind_x_mps=None,
+                                                                      apparent_wind_y_mps=None))
+    result = identify.identify_ship(load_ship("zeefakkel"), [no_anemometer, trial])
     assert result.wind_source == "calm" and any("no anemometer" in m for m in result.messages)
+    assert any(m.startswith("wind: zz-without without anemometer data") for m in result.messages)
+
+
+def test_an_anemometer_gap_longer_than_the_filters_wind_age_means_no_measured_wind(tmp_path):
+    path = _simulate(tmp_path, "zeefakkel", "zigzag", 10, sea_state=0, seed=2)
+    _, measurements, installation = sysid_io.read_trial(path, 1.0)
+    t = measurements.apparent_wind_x_mps.t_s
+
+    def without(t0, t1):
+        keep = (t < t[0] + t0) | (t > t[0] + t1)
+        cut = {name: smoother.Series(t[keep], getattr(measurements, name).values[keep])
+               for name in ("apparent_wind_x_mps", "apparent_wind_y_mps")}
+        return smoother.smooth_trial(replace(measurements, **cut), installation)
+
+    assert without(100.0, 100.0 + 0.8 * smoother.MAX_WIND_GAP_S).apparent_wind_x_mps is not None
+    assert without(100.0, 100.0 + 1.2 * smoother.MAX_WIND_GAP_S).apparent_wind_x_mps is None
 
 
 def test_final_course_is_where_the_heading_settles():

@@ -46,6 +46,7 @@ from .regression import FitResult, fit_coefficients
 from .regressors import (LOAD_HARMONICS, identify_manoeuvring, identify_propulsion,
                          identify_resistance, with_coefficients)
 from .signals import Signals, TrialData, lowpass, prepare_signals
+from .smoother import MAX_WIND_GAP_S
 from .validation import (APPROACH_AVERAGE_S, CALM, STRAIGHT_RATE_RAD_S, Prediction, fit_steady_wind, measured_wind,
                          predict, wind_accelerations)
 
@@ -226,8 +227,8 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
     else:
         lacking = [label for label, s in signals.items() if not s.has_measured_wind]
         if len(lacking) < len(signals):
-            messages.append(f"wind: {', '.join(lacking)} without anemometer data: the wind is fitted on the square "
-                            "for every trial")
+            messages.append(f"wind: {', '.join(lacking)} without anemometer data (or with a gap in it over "
+                            f"{MAX_WIND_GAP_S:.0f} s): the wind is fitted on the square for every trial")
         wind_source = "square" if square_signals else "calm"
         wind = CALM
         for _ in range(WIND_PASSES if square_signals else 1):

@@ -305,10 +305,15 @@ def smooth_trial(m: TrialMeasurements, inst: Installation, dt_s: float = 0.2,
         **_level_apparent_wind(t_grid, m))
 
 
+MAX_WIND_GAP_S = 10.0  # the filter's wind input goes stale after 10 s (filter.wind_input.WindInputOptions.max_age_s)
+
+
 def _level_apparent_wind(t_grid, m: TrialMeasurements) -> dict:
     """The anemometer's apparent air velocity on the grid in heading-level axes (its plane's roll and pitch
-    tilt undone, anemometer.level_air_velocity); nothing without an anemometer."""
-    if m.apparent_wind_x_mps.empty:
+    tilt undone, anemometer.level_air_velocity); nothing without an anemometer, or when its readings leave a
+    gap longer than ``MAX_WIND_GAP_S`` anywhere on the grid (the wind over that gap is not known)."""
+    t = m.apparent_wind_x_mps.t_s
+    if len(t) == 0 or np.max(np.diff(np.concatenate([[t_grid[0]], t, [t_grid[-1]]]))) > MAX_WIND_GAP_S:
         return {}
     level = np.vectorize(anemometer.level_air_velocity)
     h_x, h_y = level(_interp(t_grid, m.apparent_wind_x_mps), _interp(t_grid, m.apparent_wind_y_mps),
