@@ -282,8 +282,9 @@ def test_the_wind_that_closes_the_square_is_found(ship_name):
 
 def _read_trial_data(path, label, kind, max_pitch_ratio):
     metadata, measurements, installation = sysid_io.read_trial(path, max_pitch_ratio)
+    execute = metadata.get("t_execute_s")
     return signals.TrialData(label, kind, smoother.smooth_trial(measurements, installation),
-                             float(metadata["t_execute_s"]), installation.log_lever_arm_m, installation.log_lag_s,
+                             float(execute) if execute else None, installation.log_lever_arm_m, installation.log_lag_s,
                              installation.anemometer_lever_arm_m, installation.anemometer_lag_s)
 
 
@@ -386,6 +387,26 @@ def test_square_gives_current_rudder_offset_and_the_days_wind(identified, ship_n
     wind_speed, wind_from = result.identification.wind  # its mean true wind
     assert wind_speed == pytest.approx(TRIAL_DAY["wind"][0], rel=0.1)
     assert abs(math.degrees(wrap_pi(wind_from - TRIAL_DAY["wind"][1]))) < 5.0
+
+
+@pytest.mark.slow
+def test_without_an_anemometer_the_square_gives_the_days_wind(identified):
+    """The same Zeefakkel trial day with the anemometer's readings dropped: the wind is the one true wind that
+    closes the model's equations on the square's legs. It also stands for the wave drift (from the same side),
+    so it is only roughly the day's wind (4.7 m/s from 230 deg on these seeds)."""
+    result, _, template, _, paths = identified["zeefakkel"]
+    trials = [_read_trial_data(path, path.stem, kind, template.propulsion.max_pitch_ratio)
+              for path, (kind, _) in zip(paths, TRIAL_PLAN)]
+    trials = [replace(t, smoothed=replace(t.smoothed, apparent_wind_x_mps=None, apparent_wind_y_mps=None))
+              for t in trials]
+    without = identify.identify_ship(template, trials)
+    assert without.wind_source == "square"
+    wind_speed, wind_from = without.wind
+    assert wind_speed == pytest.approx(TRIAL_DAY["wind"][0], rel=0.4)
+    assert abs(math.degrees(wrap_pi(wind_from - TRIAL_DAY["wind"][1]))) < 20.0
+    (runs,) = without.validation.values()
+    assert runs["template"].end_track_error_m > 2.0 * runs["identified"].end_track_error_m
+    assert math.degrees(runs["identified"].heading_rms_rad) < 3.0
 
 
 @pytest.mark.slow

@@ -21,16 +21,17 @@ wind load it was identified with (the ship's own air drag is part of it); the me
 to the per-trial constants in sway and yaw and to the fit.
 
 Wind, without an anemometer on every trial: steps 2-4 run twice when there is a square. The first
-pass is for calm air; the one true wind that closes the first-pass model's equations on the square's legs
-(:func:`validation.fit_steady_wind`) is then taken off u', v', r' of every trial
+pass is for calm air; the one true wind that closes the first-pass model's equations on the square's
+legs (:func:`validation.fit_steady_wind`) is then taken off u', v', r' of every trial
 (:func:`without_wind_load`) and steps 2-4 run again from the template, step 4 now with one
 constant load per trial in sway and yaw (the mean of what the one wind does not explain: gusts, wave
 drift) and none in surge: there the mean wave drift is small (sea state 3: ~1e-4 m/s^2) while a
 constant is nearly collinear with the steady turn's c_u1 v r and c_u8 F sin(delta), and took part of
 the turn's speed loss (with the square's wind, the identified Zeefakkel's steady-turn speed at 20 deg
 rudder was +1.2-1.5 %, with no surge constant -0.8 to -1.1 %). The heading harmonics of the first
-pass are dropped in the second: in a zig-zag the heading swings with the rudder, so they take up rudder and hull terms (on the simulator's exact
-states, Zeefakkel zig-zags and turning circles in sea state 3, they moved c_r9 by -16 %, c_u8 by -15 %).
+pass are dropped in the second: in a zig-zag the heading swings with the rudder, so they take up
+rudder and hull terms (on the simulator's exact states, Zeefakkel zig-zags and turning circles in sea
+state 3, they moved c_r9 by -16 %, c_u8 by -15 %).
 """
 
 from __future__ import annotations
@@ -241,10 +242,8 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
         if not square_signals:
             messages.append("step 5: no square trial and no anemometer — no wind load estimated, the predictions "
                             "are for calm air")
-        surge_only = _surge_steps_only(template, pass_steps)
-        surge_wind = (fit_steady_wind(surge_only, square_signals, current) or CALM) if square_signals else CALM
         winds = {model: {label: w for label in signals}
-                 for model, w in (("identified", wind), ("template", template_wind), ("template + steps 2-3", surge_wind))}
+                 for model, w in (("identified", wind), ("template", template_wind))}
     steps += pass_steps
     messages += pass_messages
 
@@ -263,6 +262,9 @@ def identify_ship(template: ShipParams, trials: list[TrialData], cutoff_rad_s: f
     if not checked:
         messages.append("step 5: no Williamson trial — the identified model is not validated")
     surge_only = _surge_steps_only(template, pass_steps)
+    if wind_source != "anemometer":  # the wind this model needs to hold the square's legs
+        surge_wind = (fit_steady_wind(surge_only, square_signals, current) or CALM) if square_signals else CALM
+        winds["template + steps 2-3"] = {label: surge_wind for label in signals}
     for t in checked:  # how much of the gain is steps 2-3 (speed) and how much step 4 (turning)
         s = signals[t.label]
         predictions[t.label]["template + steps 2-3"] = predict(surge_only, s, start_index(t, s), current_of[t.label],
