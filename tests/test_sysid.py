@@ -281,11 +281,7 @@ def test_the_wind_that_closes_the_square_is_found(ship_name):
 
 
 def _read_trial_data(path, label, kind, max_pitch_ratio):
-    metadata, measurements, installation = sysid_io.read_trial(path, max_pitch_ratio)
-    execute = metadata.get("t_execute_s")
-    return signals.TrialData(label, kind, smoother.smooth_trial(measurements, installation),
-                             float(execute) if execute else None, installation.log_lever_arm_m, installation.log_lag_s,
-                             installation.anemometer_lever_arm_m, installation.anemometer_lag_s)
+    return replace(sysid_io.read_trial_data(path, max_pitch_ratio, kind), label=label)
 
 
 def test_the_anemometer_gives_identification_the_true_wind_the_filter_uses(tmp_path):

@@ -73,9 +73,10 @@ def identify_from_trial_day(tmp: Path, ship_name: str, report_dir: Path | None =
 
 def true_file_run(result, truth: ShipParams, truth_record: dict | None = None) -> validation.Prediction:
     """The true ship file over the Williamson trial exactly as the identified one was run: from execute, on
-    the square's current and the anemometer's wind (or, without one, the wind the square gives this model). With ``truth_record`` (the trial's truth,
-    read_truth) it runs instead on the simulator's own disturbances: the recorded true wind, the true current
-    and the mean wave drift of the trial day's sea state (waves from the wind's direction, as simulated)."""
+    the square's current and the anemometer's wind (or, without one, the wind the square gives this model).
+    With ``truth_record`` (the trial's truth, read_truth) it runs instead on the simulator's own disturbances:
+    the recorded true wind, the true current and the mean wave drift of the trial day's sea state (waves from
+    the wind's direction, as simulated)."""
     ident = result.identification
     (label,) = ident.validation
     s = ident.signals[label]

@@ -104,6 +104,17 @@ def read_trial(path: str | Path, max_pitch_ratio: float) -> tuple[dict[str, str]
     return metadata, measurements, installation_for(suite, datum.lat_rad)
 
 
+def read_trial_data(path: str | Path, max_pitch_ratio: float, kind: str | None = None) -> TrialData:
+    """One trial MCAP smoothed for identification (read_trial, smooth_trial), labelled by its file name; its
+    type ``kind`` or, without it, the metadata's."""
+    path = Path(path)
+    metadata, measurements, installation = read_trial(path, max_pitch_ratio)
+    execute = metadata.get("t_execute_s")
+    return TrialData(path.stem, kind or metadata.get("trial", ""), smooth_trial(measurements, installation),
+                     float(execute) if execute else None, installation.log_lever_arm_m, installation.log_lag_s,
+                     installation.anemometer_lever_arm_m, installation.anemometer_lag_s)
+
+
 _DEVICE_OF_KIND = {  # which suite device a measurement must come from (a VRU's PASHR heading is not the gyro's)
     Kind.POSITION: "gps", Kind.GROUND_VELOCITY: "gps", Kind.HEADING: "gyrocompass", Kind.RATE_OF_TURN: "gyrocompass",
     Kind.WATER_SPEED: "speed_log", Kind.ATTITUDE: "vru", Kind.RUDDER: "rudder", Kind.SHAFT: "propulsion",
@@ -256,12 +267,7 @@ def identify(trial_paths: Iterable[str | Path], template_path: str | Path, out_p
     trials = []
     for i, (path, kind) in enumerate(zip(paths, kinds)):
         report(f"reading and smoothing {path.name}", 0.5 * i / max(len(paths), 1))
-        metadata, measurements, installation = read_trial(path, template.propulsion.max_pitch_ratio)
-        execute = metadata.get("t_execute_s")
-        trials.append(TrialData(path.stem, kind or metadata.get("trial", ""), smooth_trial(measurements, installation),
-                                float(execute) if execute else None, installation.log_lever_arm_m,
-                                installation.log_lag_s, installation.anemometer_lever_arm_m,
-                                installation.anemometer_lag_s))
+        trials.append(read_trial_data(path, template.propulsion.max_pitch_ratio, kind))
     result = steps.identify_ship(template, trials, progress=lambda m, f: report(m, 0.5 + 0.4 * f))
     values, notes = _identified_values(result)
     header = [f"{template.name}: coefficients identified from {len(paths)} standard trials (navfilter identify,",

@@ -73,6 +73,11 @@ def true_wind_ned(speed_mps: float, from_rad: float) -> np.ndarray:
     return -speed_mps * np.array([math.cos(from_rad), math.sin(from_rad), 0.0])
 
 
+def true_wind_speed_from(north_mps: float, east_mps: float) -> tuple[float, float]:
+    """(speed, direction it comes FROM) of a wind blowing toward [north, east]: the inverse of true_wind_ned."""
+    return math.hypot(north_mps, east_mps), math.atan2(-east_mps, -north_mps)
+
+
 def apparent_air_velocity(speed_mps: float, angle_rad: float) -> tuple[float, float]:
     """(a_x, a_y): the air velocity relative to the sensor (toward) of an apparent wind (speed, angle from)."""
     return -speed_mps * math.cos(angle_rad), -speed_mps * math.sin(angle_rad)

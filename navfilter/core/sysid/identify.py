@@ -41,6 +41,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from navfilter.core.sensors.anemometer import true_wind_speed_from
 from navfilter.core.ship.params import ShipParams
 
 from .regression import FitResult, fit_coefficients
@@ -284,9 +285,8 @@ def _surge_steps_only(template: ShipParams, pass_steps: list[StepResult]) -> Shi
 
 def mean_wind(signals) -> tuple[float, float]:
     """(speed, from) of the mean of the anemometer's true wind vectors over all samples of ``signals``."""
-    north = float(np.mean(np.concatenate([s.wind_north_mps for s in signals])))
-    east = float(np.mean(np.concatenate([s.wind_east_mps for s in signals])))
-    return math.hypot(north, east), math.atan2(-east, -north)
+    return true_wind_speed_from(float(np.mean(np.concatenate([s.wind_north_mps for s in signals]))),
+                                float(np.mean(np.concatenate([s.wind_east_mps for s in signals]))))
 
 
 def _steps_2_to_4(template: ShipParams, by_kind, signals: dict[str, Signals], report, harmonics):

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from navfilter.core.disturbances.wind import relative_wind, wind_force
+from navfilter.core.sensors.anemometer import true_wind_speed_from
 from navfilter.core.ship import inoue
 from navfilter.core.ship.inoue import ShipState
 from navfilter.core.ship.params import ShipParams
@@ -96,10 +97,15 @@ def _masses(params: ShipParams) -> np.ndarray:
 def wind_accelerations(params: ShipParams, s, current_ne, wind) -> np.ndarray:
     """(n, 3) accelerations [u', v', r'] of the wind load along signals ``s`` (rows of eq. 2.2.17); ``wind``
     (speed, from) or a function of time giving it (e.g. :func:`measured_wind`)."""
-    wind_at = wind if callable(wind) else (lambda t_s: wind)
+    wind_at = _as_function_of_time(wind)
     loads = np.array([wind_load(params, s.heading_rad[k], s.u[k], s.v[k], current_ne, wind_at(s.t_s[k]))
                       for k in range(len(s.t_s))]).reshape(-1, 3)
     return loads / _masses(params)
+
+
+def _as_function_of_time(wind):
+    """``wind`` as t -> (speed, from): a function of time as it is, a constant (speed, from) held."""
+    return wind if callable(wind) else (lambda t_s: wind)
 
 
 def measured_wind(s):
@@ -109,8 +115,8 @@ def measured_wind(s):
         return None
 
     def at(t_s: float) -> tuple[float, float]:
-        north, east = float(np.interp(t_s, s.t_s, s.wind_north_mps)), float(np.interp(t_s, s.t_s, s.wind_east_mps))
-        return math.hypot(north, east), math.atan2(-east, -north)
+        return true_wind_speed_from(float(np.interp(t_s, s.t_s, s.wind_north_mps)),
+                                    float(np.interp(t_s, s.t_s, s.wind_east_mps)))
 
     return at
 
@@ -185,7 +191,7 @@ def predict(params: ShipParams, s, start_index: int, current_ne, wind=CALM, dt_s
     states = np.empty((len(grid), inoue.N_STATE))
     current = (float(current_ne[0]), float(current_ne[1]))
 
-    wind_at = wind if callable(wind) else (lambda t_s: wind)
+    wind_at = _as_function_of_time(wind)
 
     def f(y, u_k, wind_k):
         load = wind_load(params, y[ShipState.HEADING], y[ShipState.U], y[ShipState.V], current, wind_k)
