@@ -91,6 +91,36 @@ def test_least_squares_recovers_coefficients_with_honest_standard_errors(rng):
     assert np.std(estimates[:, 1]) == pytest.approx(predicted_se[1], rel=0.2)
 
 
+def test_the_template_prior_gives_the_kalman_update_of_the_template_by_the_trials(rng):
+    """fit_coefficients with a prior = filterpy's Kalman measurement update: prior mean the template, covariance
+    diag((0.3 template)^2), H = X, R = sigma^2 I (sigma^2 of the plain fit); a nuisance column has no prior."""
+    from filterpy.kalman import KalmanFilter
+
+    n = 100
+    columns = {"strong": rng.standard_normal(n), "weak": 0.06 * rng.standard_normal(n), "load": np.ones(n)}
+    columns["weak"] += 0.01 * columns["strong"]
+    y = 2.0 * columns["strong"] + 1.5 * columns["weak"] + 0.3 + 0.2 * rng.standard_normal(n)
+    reference = {"strong": 1.6, "weak": 1.0, "load": 0.0}
+    plain = regression.fit_coefficients(columns, y, reference, nuisance=("load",))
+    fit = regression.fit_coefficients(columns, y, reference, nuisance=("load",), prior_fraction=0.3)
+    assert all(c.excited for c in fit.coefficients.values())
+    x = np.column_stack(list(columns.values()))
+    noise_variance = plain.coefficients["strong"].standard_error ** 2 / np.linalg.inv(x.T @ x)[0, 0]
+    kf = KalmanFilter(dim_x=3, dim_z=n)
+    kf.x = np.array([1.6, 1.0, 0.0])
+    kf.P = np.diag([(0.3 * 1.6) ** 2, 0.3**2, 1e4])  # the load: practically no prior (S stays well conditioned)
+    kf.H, kf.R = x, noise_variance * np.eye(n)
+    kf.update(y)
+    for k, name in enumerate(columns):
+        assert fit.value(name) == pytest.approx(kf.x[k], rel=1e-6)
+        assert fit.coefficients[name].posterior_standard_error == pytest.approx(math.sqrt(kf.P[k, k]), rel=1e-5)
+        assert fit.coefficients[name].standard_error == plain.coefficients[name].standard_error  # the trials' own
+        assert math.isnan(plain.coefficients[name].posterior_standard_error)
+    assert abs(fit.value("strong") - plain.value("strong")) < 0.5 * plain.coefficients["strong"].standard_error
+    assert plain.coefficients["weak"].standard_error > 0.3  # barely determined by the data...
+    assert abs(fit.value("weak") - 1.0) < abs(plain.value("weak") - 1.0)  # ...so it stays nearer the template
+
+
 def test_collinear_and_unexcited_columns_keep_their_template_value_with_a_message(rng):
     n = 2000
     x = rng.standard_normal(n)
@@ -430,13 +460,14 @@ def test_williamson_validation(identified, ship_name):
     The issue asks 0.05 L at the end of the trial: not even the true ship file gets there (wind gusts, wave
     drift and GPS error over 6-13 minutes open loop); what holds is asserted here and the README gives the
     figures. On reaching the final course, over two seed sets (10-18 here, 110-118): true file 0.04-0.10 L,
-    identified 0.06-0.35 L, empirical 0.66-6.09 L; heading RMS of the identified model 0.6-2.6 deg."""
+    identified 0.07-0.27 L (0.06-0.35 L without step 4's template prior), empirical 0.66-6.09 L; heading RMS
+    of the identified model 0.5-2.0 deg (0.6-2.6)."""
     result, truth = identified[ship_name][:2]
     length = truth.length_m
     (runs,) = result.identification.validation.values()
     true_run, ident, template = true_file_run(result, truth), runs["identified"], runs["template"]
     assert true_run.manoeuvre_track_error_m < 0.15 * length
-    assert ident.manoeuvre_track_error_m < 0.35 * length
+    assert ident.manoeuvre_track_error_m < 0.2 * length  # 0.14 L and 0.10 L on these seeds (0.24, 0.21 without the prior)
     for run in (true_run, ident):
         assert math.degrees(run.heading_rms_rad) < 3.0
     assert template.manoeuvre_track_error_m > 2.0 * ident.manoeuvre_track_error_m  # the empirical set does worse

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from navfilter.core.sysid import identify as steps
+from navfilter.core.sysid.regressors import TEMPLATE_PRIOR
 from navfilter.core.sysid.signals import TrialData
 
 
@@ -48,7 +49,8 @@ def _coefficient_rows(result: steps.Identification) -> list[dict]:
         for equation, fit in step.fits.items():
             for name, c in fit.coefficients.items():
                 rows.append({"step": step.step, "equation": equation, "name": name, "template": c.reference,
-                             "value": c.value, "standard_error": c.standard_error, "identified": c.excited,
+                             "value": c.value, "standard_error": c.standard_error,
+                             "posterior_standard_error": c.posterior_standard_error, "identified": c.excited,
                              "reason": c.reason, "vif": c.vif, "nuisance": " load " in name})
     return rows
 
@@ -87,14 +89,17 @@ def write_report(result: steps.Identification, trials: list[TrialData], report_d
                f"{int(v.get('straight_legs', 0))} straight legs"]
     else:
         md.append("- no square trial (see messages)")
-    md += ["", "## Coefficients", "", "| step | coefficient | template | identified | standard error | status |",
-           "|---|---|---|---|---|---|"]
+    md += ["", "## Coefficients", "", "Standard error: of the trials alone (how well they determine the "
+           f"coefficient). Step 4 takes the template as a prior (±{100 * TEMPLATE_PRIOR:.0f} %, one sigma); "
+           "its estimate and posterior standard error are those of the trials and the prior together.", "",
+           "| step | coefficient | template | identified | standard error | posterior | status |",
+           "|---|---|---|---|---|---|---|"]
     for r in rows:
         if r["step"] == 1:
             continue
         status = "identified" if r["identified"] else f"template kept: {r['reason']}"
         md.append(f"| {r['step']} | {r['name']} | {_fmt(r['template'])} | {_fmt(r['value'])} | "
-                  f"{_fmt(r['standard_error'], 2)} | {status} |")
+                  f"{_fmt(r['standard_error'], 2)} | {_fmt(r['posterior_standard_error'], 2)} | {status} |")
     md += ["", "## Residuals", "", "| step | equation | residual rms | signal rms | explained | samples | effective "
            "| condition |", "|---|---|---|---|---|---|---|---|"]
     for f in _fit_rows(result):

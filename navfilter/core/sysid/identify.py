@@ -12,6 +12,9 @@ Every step is a linear least-squares problem (eq. 2.2.19) solved by
 :func:`navfilter.core.sysid.regression.fit_coefficients` on the smoothed states, after one
 zero-phase low-pass of states and inputs. Coefficients a step cannot see keep the template value
 and are reported; a missing trial type leaves its coefficients at the template with a message.
+Step 4 also takes the template as a prior, each coefficient to within 30 % (regressors.TEMPLATE_PRIOR):
+the trials' poorly determined directions (c_v2..c_v5, c_r3..c_r5) stay near the template instead of
+soaking up the noise and the rest of the model's errors.
 
 Wind, with an anemometer on every trial: its true wind over ground (signals.measured_wind, formed as
 the filter forms it) acts through the ship file's windage; that load is taken off u', v', r' of every

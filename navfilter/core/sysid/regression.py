@@ -24,7 +24,14 @@ Around that:
   with 5000 0.08 L (0.9°).
 * A term the template lacks (template value 0, e.g. the heel terms of an empirical set) is added
   only when the trials determine it: while the worst such fitted term has a standard error above
-  ``max_new_term_error`` (50 %) of its value, it is set back to 0 and the rest fitted again.
+  ``max_new_term_error`` (50 %) of its value (the posterior one when the others have a prior), it is
+  set back to 0 and the rest fitted again.
+* Optionally the template is also a prior: each fitted coefficient with a template value is drawn
+  toward it with the weight of a N(template, (fraction x template)^2) belief (maximum a posteriori,
+  the Bayesian form of ridge regression, Bishop 2006 §3.3). A coefficient the trials determine
+  well hardly moves; one they barely determine stays near the template instead of wandering off
+  with the noise. Its standard error is still reported from the trials alone (the excitation
+  measure), the posterior one beside it.
 """
 
 from __future__ import annotations
@@ -46,11 +53,12 @@ class CoefficientFit:
 
     name: str
     value: float
-    standard_error: float  # NaN when not fitted
+    standard_error: float  # of the trials alone (how well they determine it); NaN when not fitted
     reference: float
     excited: bool
     reason: str = ""  # why it was not fitted
     vif: float = math.nan
+    posterior_standard_error: float = math.nan  # with the template prior, when one was used
 
 
 @dataclass(frozen=True)
@@ -111,12 +119,16 @@ def variance_inflation(x: np.ndarray) -> np.ndarray:
 def fit_coefficients(columns: dict[str, np.ndarray], y: np.ndarray, reference: dict[str, float],
                      max_vif: float = MAX_VIF, min_contribution: float = MIN_CONTRIBUTION,
                      weights: np.ndarray | None = None, step: str = "", nuisance: tuple[str, ...] = (),
-                     max_new_term_error: float = MAX_NEW_TERM_ERROR) -> FitResult:
+                     max_new_term_error: float = MAX_NEW_TERM_ERROR,
+                     prior_fraction: float | None = None) -> FitResult:
     """Least squares y = sum_j c_j x_j with the excitation checks of the module docstring.
 
     ``reference`` holds the template value of every column (kept for a column that is not excited).
     ``weights`` (optional, per sample) multiply both sides: rows with weight 0 are left out.
     ``nuisance`` names columns (e.g. disturbance loads) that are fitted but given up last when collinear.
+    ``prior_fraction``: the reference is also a prior, N(reference, (fraction x reference)^2), on every fitted
+    coefficient whose reference is not 0 (nuisance columns have none): the estimate is the maximum a posteriori
+    one (:func:`_solve`); the standard error stays that of the trials alone, the posterior one is beside it.
     """
     names = list(columns)
     nuisance = {names.index(n) for n in nuisance}
@@ -153,8 +165,12 @@ def fit_coefficients(columns: dict[str, np.ndarray], y: np.ndarray, reference: d
             f", mostly with {names[partner]}" if partner is not None else "")
     while True:
         rhs = y_w - sum((reference[names[j]] * x_all[:, j] for j in reasons), np.zeros_like(y_w))
-        solution = _solve(x_all, rhs, fitted)
-        relative = {k: solution.errors[k] / abs(solution.values[k]) if solution.values[k] else math.inf
+        prior = None if prior_fraction is None else np.array(
+            [0.0 if j in nuisance else reference[names[j]] for j in fitted])
+        solution = _solve(x_all, rhs, fitted, prior, prior_fraction)
+        # how well a new term is determined given everything known: with a prior on the others, the posterior
+        errors = np.where(np.isnan(solution.posterior_errors), solution.errors, solution.posterior_errors)
+        relative = {k: errors[k] / abs(solution.values[k]) if solution.values[k] else math.inf
                     for k, j in enumerate(fitted) if reference[names[j]] == 0.0 and j not in nuisance}
         worst = max(relative, key=relative.get, default=None)
         if worst is None or relative[worst] <= max_new_term_error:
@@ -164,12 +180,13 @@ def fit_coefficients(columns: dict[str, np.ndarray], y: np.ndarray, reference: d
     values = {names[j]: reference[names[j]] for j in reasons}
     values.update({names[j]: float(solution.values[k]) for k, j in enumerate(fitted)})
     errors = {names[j]: float(solution.errors[k]) for k, j in enumerate(fitted)}
+    posterior = {names[j]: float(solution.posterior_errors[k]) for k, j in enumerate(fitted)}
     residual, n_eff, condition = solution.residual, solution.n_effective, solution.condition_number
     if fitted:
         vif_of.update(zip(fitted, map(float, variance_inflation(x_all[:, fitted]))))
     coefficients = {
         n: CoefficientFit(n, values[n], errors.get(n, math.nan), reference[n], j not in reasons,
-                          reasons.get(j, ""), vif_of.get(j, math.nan))
+                          reasons.get(j, ""), vif_of.get(j, math.nan), posterior.get(n, math.nan))
         for j, n in enumerate(names)}
     messages = [f"{step}: {n} not excited — {reasons[j]}; kept the template value {reference[n]:.6g}"
                 for j, n in enumerate(names) if j in reasons]
@@ -180,24 +197,39 @@ def fit_coefficients(columns: dict[str, np.ndarray], y: np.ndarray, reference: d
 @dataclass(frozen=True)
 class _Solution:
     values: np.ndarray
-    errors: np.ndarray
+    errors: np.ndarray  # of the trials alone (the plain least-squares fit)
+    posterior_errors: np.ndarray  # with the prior (NaN without one)
     residual: np.ndarray
     n_effective: float
     condition_number: float
 
 
-def _solve(x_all: np.ndarray, rhs: np.ndarray, fitted: list[int]) -> _Solution:
-    """Least squares on the ``fitted`` columns; standard errors inflated by the residuals' autocorrelation."""
+def _solve(x_all: np.ndarray, rhs: np.ndarray, fitted: list[int], prior: np.ndarray | None = None,
+           prior_fraction: float | None = None) -> _Solution:
+    """Least squares on the ``fitted`` columns; standard errors inflated by the residuals' autocorrelation.
+
+    With a ``prior`` (its mean per fitted column, 0 for none) of standard deviation ``prior_fraction`` x |mean|,
+    the maximum a posteriori estimate (a Kalman measurement update of the prior by the data):
+    I = X^T X / sigma^2 with sigma^2 = s^2 n / n_eff of the plain fit, P = diag(1 / sigma_p^2),
+    c = (I + P)^-1 (X^T y / sigma^2 + P c_p), covariance (I + P)^-1."""
     if not fitted:
-        return _Solution(np.empty(0), np.empty(0), rhs, float(len(rhs)), math.nan)
+        return _Solution(np.empty(0), np.empty(0), np.empty(0), rhs, float(len(rhs)), math.nan)
     x = x_all[:, fitted]
     solution, *_ = np.linalg.lstsq(x, rhs, rcond=None)
     residual = rhs - x @ solution
     n_eff = effective_sample_count(residual)
     s2 = float(residual @ residual) / max(len(residual) - len(fitted), 1)
     condition = float(np.linalg.cond(x / np.linalg.norm(x, axis=0)))
-    covariance = np.linalg.inv(x.T @ x) * s2 * len(residual) / max(n_eff, 1.0)
-    return _Solution(solution, np.sqrt(np.maximum(np.diag(covariance), 0.0)), residual, n_eff, condition)
+    noise_variance = max(s2 * len(residual) / max(n_eff, 1.0), 1e-300)
+    errors = np.sqrt(np.maximum(np.diag(np.linalg.inv(x.T @ x) * noise_variance), 0.0))
+    if prior is None or not np.any(prior):
+        return _Solution(solution, errors, np.full(len(fitted), math.nan), residual, n_eff, condition)
+    sigma_prior = prior_fraction * np.abs(np.where(prior != 0.0, prior, 1.0))
+    precision = np.where(prior != 0.0, 1.0 / sigma_prior**2, 0.0)
+    covariance = np.linalg.inv(x.T @ x / noise_variance + np.diag(precision))
+    solution = covariance @ (x.T @ rhs / noise_variance + precision * prior)
+    return _Solution(solution, errors, np.sqrt(np.maximum(np.diag(covariance), 0.0)), rhs - x @ solution, n_eff,
+                     condition)
 
 
 def _most_correlated(x: np.ndarray, j: int, others: list[int]) -> int | None:

@@ -23,6 +23,10 @@ HULL_NAMES = ("c_u1", "c_u2", "c_u3", "c_u4", "c_v1", "c_v2", "c_v3", "c_v4", "c
               "c_r1", "c_r2", "c_r3", "c_r4", "c_r5", "c_r6", "c_r7", "c_r8")
 RUDDER_NAMES = ("c_u8", "c_v6", "c_r9")
 PROPULSION_NAMES = ("c_u5", "c_u6", "c_u7")
+# Step 4's prior: each manoeuvring coefficient of the template is believed to within 30 % (1 sigma), the
+# accuracy of the empirical route (Wulder 1992 §3; navfilter.core.sysid.empirical). Steps 2-3 have none:
+# the template's split of one resistance curve into u, u|u|, u^3 terms is not three 30 % estimates.
+TEMPLATE_PRIOR = 0.3
 LOAD_HARMONICS = {"surge": (0, 1), "sway": (0, 1), "yaw": (0, 1, 2)}
 
 
@@ -96,12 +100,13 @@ def disturbance_columns(signals: list[Signals], harmonics: tuple[int, ...], equa
     return columns
 
 
-def _fit(params, columns, y, step, weights=None, nuisance=None) -> FitResult:
+def _fit(params, columns, y, step, weights=None, nuisance=None, prior_fraction=None) -> FitResult:
     reference = {name: coefficient(params, name) for name in columns}
     columns = dict(columns)
     for name, column in (nuisance or {}).items():
         columns[name], reference[name] = column, 0.0
-    return fit_coefficients(columns, y, reference, weights=weights, step=step, nuisance=tuple(nuisance or ()))
+    return fit_coefficients(columns, y, reference, weights=weights, step=step, nuisance=tuple(nuisance or ()),
+                            prior_fraction=prior_fraction)
 
 
 # ---------------------------------------------------------------- steps 2-4
@@ -156,10 +161,11 @@ def identify_manoeuvring(params: ShipParams, signals: list[Signals],
                          harmonics: dict[str, tuple[int, ...]] | None = LOAD_HARMONICS) -> dict[str, FitResult]:
     """Step 4 (turning circles, zig-zags): c_u1, c_u8, c_v1..c_v6, c_r1..c_r9 by equation, with the
     trials' wind/wave-drift loads as nuisance terms of these ``harmonics`` (:func:`disturbance_columns`;
-    None: no load terms)."""
+    None: no load terms) and the template as a prior (``TEMPLATE_PRIOR``)."""
     s = concat(signals)
     moving = (s.u > 0.3 * params.service_speed_mps).astype(float)
     columns, targets = manoeuvring_columns(params, s), manoeuvring_targets(params, s)
     return {eq: _fit(params, columns[eq], targets[eq], f"step 4 ({eq})", weights=moving,
-                     nuisance=disturbance_columns(signals, harmonics[eq], eq) if harmonics else None)
+                     nuisance=disturbance_columns(signals, harmonics[eq], eq) if harmonics else None,
+                     prior_fraction=TEMPLATE_PRIOR)
             for eq in columns}
