@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from navfilter.core.angles import wrap_pi
+from navfilter.core.filter.wind_input import WindInputOptions
 from navfilter.core.sensors import anemometer
 from navfilter.core.sensors.common import body_to_ned
 from navfilter.core.sensors.gyrocompass import steady_speed_error_rad
@@ -305,7 +306,7 @@ def smooth_trial(m: TrialMeasurements, inst: Installation, dt_s: float = 0.2,
         **_level_apparent_wind(t_grid, m))
 
 
-MAX_WIND_GAP_S = 10.0  # the filter's wind input goes stale after 10 s (filter.wind_input.WindInputOptions.max_age_s)
+MAX_WIND_GAP_S = WindInputOptions().max_age_s  # the age after which the filter's wind input goes stale
 
 
 def _level_apparent_wind(t_grid, m: TrialMeasurements) -> dict:
