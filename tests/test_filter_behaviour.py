@@ -1,6 +1,7 @@
 """The navigation filter on simulated trials: accuracy, outages, integrity, robustness, determinism."""
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -217,3 +218,86 @@ def test_late_measurement_inside_the_window_rewinds(ships):
     in_time.advance(t + 30)
     assert np.allclose(late.x, in_time.x, atol=1e-9)
     assert late.health.rejections["late"] == 0
+
+
+def voyage_east(lat_rad: float, speed_mps: float, duration_s: float, log: bool, gps_delay_s: float = 0.0, seed=1):
+    """A real-world passage due east along a parallel (a rhumb line: heading 090 and latitude constant, the
+    longitude from the prime-vertical radius), with consistent white-noise devices: heading and ROT at 5 Hz;
+    GGA, VTG (and the log) at 1 Hz, the fixes arriving ``gps_delay_s`` late. Yields (measurement, arrival)
+    in arrival order, and the true longitude as a function of time."""
+    from navfilter.core.geodesy import WGS84_A_M, WGS84_E2
+    radius = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * math.sin(lat_rad) ** 2) * math.cos(lat_rad)
+    t0, lon0, rng = 1_750_000_000.0, math.radians(4.0), np.random.default_rng(seed)
+
+    def lon_at(t):
+        return lon0 + speed_mps * (t - t0) / radius
+
+    items = []
+    for k in range(int(duration_s * 5)):
+        t = t0 + k * 0.2
+        items += [(Measurement(Kind.HEADING, "HE01", t, t, {"heading_rad": math.pi / 2 + rng.normal(0, 1e-3)}), t),
+                  (Measurement(Kind.RATE_OF_TURN, "HE01", t, t, {"rate_rad_s": rng.normal(0, 1e-4)}), t)]
+        if k % 5 == 0:
+            fix = {"lat_rad": lat_rad + rng.normal(0, 0.5) / 6.38e6, "lon_rad": lon_at(t) + rng.normal(0, 0.5) / radius,
+                   "quality": 1}
+            items += [(Measurement(Kind.POSITION, "GP01", t, t + gps_delay_s, fix), t + gps_delay_s),
+                      (Measurement(Kind.GROUND_VELOCITY, "GP01", t, t, {"sog_mps": speed_mps + rng.normal(0, 0.05),
+                                                                        "cog_rad": math.pi / 2 + rng.normal(0, 5e-3)}), t)]
+            if log:
+                items.append((Measurement(Kind.WATER_SPEED, "VW01", t, t, {"long_mps": speed_mps + rng.normal(0, 0.03),
+                                                                           "trans_mps": rng.normal(0, 0.03)}), t))
+    items.sort(key=lambda item: item[1])  # stable: same-time items keep their order
+    return items, t0, lon_at
+
+
+def run_voyage(nav, items):
+    outputs = []
+    for m, arrival in items:
+        nav.push(m)
+        outputs += nav.advance(arrival - 0.5)
+    return outputs
+
+
+def suite_without_lever_arms(speed_log: bool):
+    full = load_sensor_suite("full")
+    return replace(full, gps=replace(full.gps, lever_arm_m=(0.0, 0.0, 0.0)), anemometer=None,
+                   speed_log=replace(full.speed_log, lever_arm_m=(0.0, 0.0, 0.0), smoothing_tau_s=0.0,
+                                     scale_factor=0.0, offset_mps=(0.0, 0.0)) if speed_log else None)
+
+
+def test_a_ship_under_way_at_20_knots_initialises_from_position_and_heading_alone(ships):
+    """The first fix and heading come before any speed (u starts at 0): its first log and GPS velocity must
+    pass the gates, not be rejected as 5-sigma outliers of a 2 m/s prior (they were, and the filter never
+    converged)."""
+    items, t0, lon_at = voyage_east(math.radians(52.0), 10.0, 120.0, log=True)
+    nav = Navigator(ships["zeefakkel"], suite_without_lever_arms(True), Datum(math.radians(52.0), math.radians(4.0)))
+    states = [o for o in run_voyage(nav, items) if o.kind == "state" and o.t_s - t0 > 30.0]
+    assert nav.health.rejections["gate"] <= 2
+    for name in ("GP01:ground_velocity", "VW01:water_speed", "GP01:position"):
+        assert nav.health.sources[name].accepted >= 115
+    assert max(abs(s.values["u_mps"] - 10.0) for s in states) < 0.3
+    east_error = [(s.values["lon_rad"] - lon_at(s.t_s)) * 3.93e6 for s in states]
+    assert max(map(abs, east_error)) < 3.0
+
+
+def test_on_passage_the_working_datum_follows_the_ship(ships):
+    """40 min due east along 60 N at 10 m/s (24 km). In the first datum's tangent plane the parallel bends
+    north (s^2 tan(lat) / 2R, 78 m at 24 km) while the devices' velocity and heading stay 090: with a fixed
+    datum the latitude error grew to 7.5 m (README). Moved every 10 km, the datum keeps it under 3.5 m, through
+    late fixes that rewind across the moves; north_m / east_m stay about the first datum."""
+    lat = math.radians(60.0)
+    first = Datum(lat, math.radians(4.0))
+    items, t0, lon_at = voyage_east(lat, 10.0, 2400.0, log=False, gps_delay_s=1.0)
+    nav = Navigator(ships["zeefakkel"], suite_without_lever_arms(False), first)
+    outputs = run_voyage(nav, items)
+    moves = [o for o in outputs if o.kind == "event" and o.values["event"] == "datum_moved"]
+    assert len(moves) == 2 and all(9_990 < o.values["distance_m"] < 10_100 for o in moves)
+    assert not [o for o in outputs if o.kind == "event" and o.values["event"] == "position_reset"]
+    assert nav.datum is nav.measurements.datum and nav.process.lat_rad == nav.datum.lat_rad != first.lat_rad
+    assert dict(nav.health.sources["GP01:position"].rejections) == {"before_init": 1}
+    states = [o for o in outputs if o.kind == "state" and o.t_s - t0 > 300.0]
+    north_error = [(s.values["lat_rad"] - lat) * 6.39e6 for s in states]
+    assert max(map(abs, north_error)) < 3.5
+    last = states[-1].values
+    north, east, _ = first.to_ned(lat, lon_at(states[-1].t_s), 0.0)
+    assert abs(last["north_m"] - north) < 3.5 and abs(last["east_m"] - east) < 3.5 and east > 23_000

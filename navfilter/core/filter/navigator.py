@@ -11,6 +11,16 @@ once instead of after the whole step (the returned outputs are the same either w
 A measurement older than the fused time but inside ``history_s`` rewinds: the state is
 restored from the snapshot before it and the later measurements are fused again; older ones
 are rejected as late. Deterministic: same measurements in the same order -> same outputs.
+
+Frames: the state's position is north/east in the tangent plane of a working datum; its heading, velocities,
+current and GPS error are about the local north, as the devices measure them. Away from the datum the
+plane's north turns from the local one by the meridian convergence (about s tan(lat) / R at a distance s) and
+the plane leaves the earth (s^2 / 2R), so a ship on passage would see its GPS track bend away from its own
+velocity (east along 60 N at 10 m/s: 7.5 m off in latitude after 24 km, 23.5 m after 66 km). The working datum
+therefore follows the ship: beyond ``recentre_m`` from it (10 km: wider than every simulated trial, so the
+simulator's flat world never sees it) it moves to the estimate, the positions of the state and of the
+history are re-expressed exactly, and the gyrocompass models take the new latitude. The published
+north_m / east_m stay about the first datum (the output datum); latitude and longitude are the position.
 """
 
 from __future__ import annotations
@@ -99,6 +109,7 @@ class FilterOptions:
     wave_scale_range: tuple[float, float] = (0.01, 100.0)  # wave-yaw variance / its nominal (0.3 deg)^2
     wave_adaptation_gain: float = 0.002  # per ROT (5 Hz): a ~100 s memory, longer than the wave groups
     initial_state: dict | None = None  # overrides of the first state (tests: start from a poor guess)
+    recentre_m: float = 10_000.0  # the working datum moves to the estimate beyond this distance (module docstring)
     extra_variance: dict = field(default_factory=dict)  # "<source>:<kind>" -> variance added to R (e.g. a
     # quantised heading: step^2 / 12), for devices whose error the sensor TOML does not describe
 
@@ -142,6 +153,7 @@ class Navigator:
     def __init__(self, ship: ShipParams, suite: SensorSuite, datum: Datum, options: FilterOptions = FilterOptions(),
                  on_state: Callable[[Output], None] | None = None):
         self.ship, self.suite, self.datum, self.options, self.on_state = ship, suite, datum, options, on_state
+        self.output_datum = datum  # published north_m / east_m are about it; self.datum is the working one
         self.process = ProcessModel(ship, suite, options.noise, datum.lat_rad)
         self.measurements = MeasurementModels(suite, datum, options.inflation, options.noise.wave_yaw_omega_rad_s,
                                               options.noise.wave_yaw_damping)
@@ -304,8 +316,26 @@ class Navigator:
                     self._emitted_until = self.t_s
                     if self.on_state is not None:
                         self.on_state(state)
+                if math.hypot(self.x[S.NORTH], self.x[S.EAST]) > opts.recentre_m:
+                    self._recentre(outputs)
                 self._snapshot()
                 self._next_output_s = (round(self._next_output_s / period) + 1) * period
+
+    def _recentre(self, outputs: list[Output]) -> None:
+        """Move the working datum to the estimate (module docstring): north/east of the state and of every
+        snapshot go through latitude and longitude to the new tangent plane; the other states are about the
+        local north already. The position covariance is kept (the planes differ by the convergence over
+        recentre_m, 0.1 deg at 10 km and 52 N: below the heading's own accuracy)."""
+        old = self.datum
+        lat, lon, _ = old.to_geodetic(float(self.x[S.NORTH]), float(self.x[S.EAST]), 0.0)
+        new = Datum(lat, lon)
+        for x in [self.x] + [snap.x for snap in self._history]:
+            north, east, _ = new.to_ned(*old.to_geodetic(float(x[S.NORTH]), float(x[S.EAST]), 0.0))
+            x[S.NORTH], x[S.EAST] = float(north), float(east)
+        self.datum = self.measurements.datum = new
+        self.process.lat_rad = lat
+        outputs.append(Output("event", self.t_s, {"event": "datum_moved", "lat_rad": lat, "lon_rad": lon,
+                                                  "distance_m": float(math.hypot(*old.to_ned(lat, lon, 0.0)[:2]))}))
 
     def _model_plausible(self) -> bool:
         """Guard: the ship model only runs inside its envelope (inputs within the ship's limits, speed within
@@ -528,6 +558,10 @@ class Navigator:
         var[[S.NORTH, S.EAST]] = sig["position_m"] ** 2
         var[S.HEADING] = sig["heading_rad"] ** 2
         var[[S.U, S.V]] = sig["velocity_mps"] ** 2
+        if "water_speed" not in self._init and "ground_velocity" not in self._init:
+            # no speed seen yet (u starts at 0): anywhere in the ship's envelope, up to twice its service speed (the
+            # model's plausibility limit), so a ship under way passes the gates of its first log and GPS velocity
+            var[S.U] = max(var[S.U], (2.0 * self.ship.service_speed_mps) ** 2)
         var[S.R] = sig["rate_rad_s"] ** 2
         var[[S.CURRENT_N, S.CURRENT_E]] = sig["current_mps"] ** 2
         var[[S.GPS_BIAS_N, S.GPS_BIAS_E]] = sig["gps_bias_m"] ** 2
@@ -571,12 +605,15 @@ class Navigator:
         self.health.check_timeouts(t)
         mode, since_fix = self.mode(t)
         lat, lon, _ = self.datum.to_geodetic(x[S.NORTH], x[S.EAST], 0.0)
+        north, east = x[S.NORTH], x[S.EAST]
+        if self.datum is not self.output_datum:
+            north, east = (float(c) for c in self.output_datum.to_ned(lat, lon, 0.0)[:2])
         ch, sh = math.cos(x[S.HEADING]), math.sin(x[S.HEADING])
         v_n = x[S.U] * ch - x[S.V] * sh + x[S.CURRENT_N]
         v_e = x[S.U] * sh + x[S.V] * ch + x[S.CURRENT_E]
         e = self.vru.estimate
         values = {
-            "lat_rad": lat, "lon_rad": lon, "north_m": x[S.NORTH], "east_m": x[S.EAST],
+            "lat_rad": lat, "lon_rad": lon, "north_m": north, "east_m": east,
             "heading_rad": x[S.HEADING], "sog_mps": math.hypot(v_n, v_e), "cog_rad": math.atan2(v_e, v_n),
             "u_mps": x[S.U], "v_mps": x[S.V], "r_radps": x[S.R],
             "heading_total_rad": wrap_pi(x[S.HEADING] + x[S.WAVE_YAW]),
