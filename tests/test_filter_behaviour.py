@@ -14,7 +14,7 @@ from navfilter.cli import main
 from navfilter.config import load_sensor_suite
 from navfilter.core.filter.health import Status
 from navfilter.core.filter.navigator import FilterOptions, Navigator
-from navfilter.core.geodesy import Datum
+from navfilter.core.geodesy import WGS84_A_M, WGS84_E2, Datum
 from navfilter.core.measurement import Kind, Measurement
 
 REPLAY = Path(__file__).resolve().parent.parent / "replay"
@@ -225,7 +225,6 @@ def voyage_east(lat_rad: float, speed_mps: float, duration_s: float, log: bool, 
     longitude from the prime-vertical radius), with consistent white-noise devices: heading and ROT at 5 Hz;
     GGA, VTG (and the log) at 1 Hz, the fixes arriving ``gps_delay_s`` late. Yields (measurement, arrival)
     in arrival order, and the true longitude as a function of time."""
-    from navfilter.core.geodesy import WGS84_A_M, WGS84_E2
     radius = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * math.sin(lat_rad) ** 2) * math.cos(lat_rad)
     t0, lon0, rng = 1_750_000_000.0, math.radians(4.0), np.random.default_rng(seed)
 

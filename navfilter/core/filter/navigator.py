@@ -326,7 +326,7 @@ class Navigator:
         snapshot go through latitude and longitude to the new tangent plane; the other states are about the
         local north already. The position covariance is kept (the planes differ by the convergence over
         recentre_m, 0.1 deg at 10 km and 52 N: below the heading's own accuracy)."""
-        old = self.datum
+        old, distance = self.datum, float(math.hypot(self.x[S.NORTH], self.x[S.EAST]))
         lat, lon, _ = old.to_geodetic(float(self.x[S.NORTH]), float(self.x[S.EAST]), 0.0)
         new = Datum(lat, lon)
         for x in [self.x] + [snap.x for snap in self._history]:
@@ -335,7 +335,7 @@ class Navigator:
         self.datum = self.measurements.datum = new
         self.process.lat_rad = lat
         outputs.append(Output("event", self.t_s, {"event": "datum_moved", "lat_rad": lat, "lon_rad": lon,
-                                                  "distance_m": float(math.hypot(*old.to_ned(lat, lon, 0.0)[:2]))}))
+                                                  "distance_m": distance}))
 
     def _model_plausible(self) -> bool:
         """Guard: the ship model only runs inside its envelope (inputs within the ship's limits, speed within
