@@ -15,7 +15,7 @@ from navfilter.config import load_sensor_suite
 from navfilter.core.disturbances.wind import relative_wind, wind_force
 from navfilter.core.filter import wind_input
 from navfilter.core.filter.health import Status
-from navfilter.core.filter.model import N_STATES, Inputs, S
+from navfilter.core.filter.state import N_STATES, Inputs, S
 from navfilter.core.filter.navigator import Navigator
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind, Measurement

@@ -9,7 +9,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from navfilter.config import load_sensor_suite
 from navfilter.core.filter import ekf
-from navfilter.core.filter.model import N_STATES, Inputs, ProcessModel, ProcessNoise, S
+from navfilter.core.filter.model import ProcessModel, ProcessNoise
+from navfilter.core.filter.state import N_STATES, Inputs, S
 from navfilter.core.filter.updates import Attitude, MeasurementModels
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind, Measurement

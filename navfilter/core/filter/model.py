@@ -35,45 +35,9 @@ from navfilter.core.ship import inoue
 from navfilter.core.ship.inoue import ShipInput
 from navfilter.core.ship.params import ShipParams
 
+from . import wind_input as _wind
 from .ekf import predict_covariance, van_loan_discretise
-
-
-class S:
-    """Indices into the state vector. Plain ints, not an IntEnum: on Python 3.11 every look-up of an enum
-    member goes through the enum metaclass (~0.1 us), and the model reads ~60 of them per derivative."""
-
-    NORTH = 0
-    EAST = 1
-    HEADING = 2
-    U = 3
-    V = 4
-    R = 5
-    CURRENT_N = 6
-    CURRENT_E = 7
-    GPS_BIAS_N = 8
-    GPS_BIAS_E = 9
-    GYRO_BIAS = 10
-    GYRO_LOOP = 11
-    GYRO_LOOP_RATE = 12
-    LOG_SCALE = 13
-    LOG_OFFSET_U = 14
-    LOG_OFFSET_V = 15
-    RUDDER_OFFSET = 16
-    FORCE_U = 17
-    FORCE_V = 18
-    FORCE_R = 19
-    WAVE_YAW = 20
-    WAVE_YAW_RATE = 21
-
-
-N_STATES = sum(1 for name in vars(S) if name.isupper())
-STATE_GROUPS = {
-    "position": (S.NORTH, S.EAST),
-    "heading": (S.HEADING,),
-    "velocity": (S.U, S.V),
-    "rate_of_turn": (S.R,),
-    "current": (S.CURRENT_N, S.CURRENT_E),
-}
+from .state import N_STATES, SHIP_BLOCK, Inputs, S
 
 
 @dataclass(frozen=True)
@@ -127,32 +91,6 @@ class ProcessNoise:
     def wave_yaw_rate_q(self) -> float:
         """Spectral density of w that gives var(psi_w) = sigma^2: q = 4 zeta w0^3 sigma^2."""
         return 4.0 * self.wave_yaw_damping * self.wave_yaw_omega_rad_s**3 * self.wave_yaw_sigma_rad**2
-
-
-@dataclass
-class Inputs:
-    """Held control inputs (zero-order hold of the last measurement) and the VRU's roll."""
-
-    rudder_rad: float | None = None
-    rps: float | None = None
-    pitch_ratio: float | None = None
-    torque_nm: float | None = None
-    roll_lf_rad: float = 0.0
-    wave_variance_scale: float = 1.0  # adapted wave-yaw variance / the nominal (from the ROT innovations)
-    t_rudder_s: float = -math.inf
-    t_propulsion_s: float = -math.inf
-    # true wind over ground from the anemometer (wind_input): NED air velocity (toward), m/s, held
-    wind_n_mps: float = 0.0
-    wind_e_mps: float = 0.0
-    t_wind_s: float = -math.inf
-    wind_active: bool = False  # its load is in the model (the navigator switches this)
-    wind_folded: bool = False  # its last load went into the force states when it went stale
-
-    def complete(self, ship: ShipParams, t_s: float, max_age_s: float) -> bool:
-        fresh = t_s - self.t_rudder_s <= max_age_s and t_s - self.t_propulsion_s <= max_age_s
-        if ship.propulsion.model == "I":
-            return fresh and self.rudder_rad is not None and self.rps is not None
-        return fresh and self.rudder_rad is not None and self.pitch_ratio is not None and self.torque_nm is not None
 
 
 class ProcessModel:
@@ -276,7 +214,7 @@ class ProcessModel:
         a = self._a_fixed[model_based].copy()
         if model_based:
             jx, ju = inoue.jacobians(self.ship, ship_x, ship_u, current)
-            a[:6, :6] = jx[:6, :6]
+            a[:SHIP_BLOCK, :SHIP_BLOCK] = jx[:SHIP_BLOCK, :SHIP_BLOCK]
             a[:6, S.RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
             if inputs.wind_active:
                 a[S.U:S.R + 1, S.HEADING:S.V + 1] += wind_jac[:, :3]  # columns psi, u, v (wind_input.LOAD_COLUMNS)
@@ -305,5 +243,3 @@ class ProcessModel:
         f, q = van_loan_discretise(a, self.spectral_densities(model_based, inputs), dt)
         return predict_covariance(p, f, q)
 
-
-from . import wind_input as _wind  # noqa: E402  (it uses S and Inputs, defined above)

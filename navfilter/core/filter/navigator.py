@@ -40,7 +40,8 @@ from navfilter.core.ship.params import ShipParams
 
 from . import ekf, wind_input
 from .health import HealthMonitor, HealthPolicy, Reason
-from .model import N_STATES, Inputs, ProcessModel, ProcessNoise, S
+from .model import ProcessModel, ProcessNoise
+from .state import N_STATES, Inputs, S
 from .updates import Attitude, MeasurementModels, NoiseInflation
 from .vru_filter import VruFilter
 from .wind_input import WindInputOptions

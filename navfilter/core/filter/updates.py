@@ -23,7 +23,7 @@ from navfilter.core.measurement import Kind, Measurement
 from navfilter.core.sensors import gnss, gyrocompass
 from navfilter.core.sensors.suite import SensorSuite
 
-from .model import N_STATES, S
+from .state import N_STATES, S
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ from navfilter.core.sensors import anemometer
 from navfilter.core.sensors.anemometer import AnemometerParams
 from navfilter.core.ship.params import ShipParams
 
-from .model import Inputs, S
+from .state import Inputs, S
 
 LOAD_COLUMNS = (S.HEADING, S.U, S.V, S.CURRENT_N, S.CURRENT_E)
 """States the wind load depends on (columns of :func:`wind_load`'s Jacobian)."""
