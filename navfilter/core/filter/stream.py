@@ -40,6 +40,9 @@ NMEA = "nmea"
 JSON = "json"
 CHANNELS = (NMEA, JSON)
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
+FUSION_DELAY_S = 0.5
+"""Default fusion delay: the horizon trails the newest arrival by it, so a sentence that arrives up to
+this late is still fused in order (no rewind). Its one home; the CLI, the daemon and the benches use it."""
 
 
 class Rejected(ValueError):
@@ -111,7 +114,7 @@ class LiveStream:
     oldest are dropped and counted as ``no_datum``)."""
 
     def __init__(self, make_navigator: Callable[[Datum], Navigator], decode_line: LineDecoder,
-                 decode_json: JsonDecoder | None = None, fusion_delay_s: float = 0.5, datum: Datum | None = None,
+                 decode_json: JsonDecoder | None = None, fusion_delay_s: float = FUSION_DELAY_S, datum: Datum | None = None,
                  withhold: Callable[[Measurement, float], bool] | None = None,
                  max_clock_offset_s: float | None = None, jump_accept_after: int = 20,
                  max_pending: int | None = None):
