@@ -1,8 +1,8 @@
 """navfilter command line: a thin shell over the core (argument parsing, files, exit codes).
 
-Units at this edge: speeds in m/s or with a ``kn`` suffix, angles in degrees, durations in
-seconds (or with ``s``/``min``/``h``). Directions: ``--current SPEED@SET`` (toward),
-``--wind SPEED@FROM`` (from), clockwise from north.
+Units at this edge (navfilter.cli_args): speeds in m/s or with a ``kn`` suffix, angles in degrees,
+durations in seconds (or with ``s``/``min``/``h``). Directions: ``--current SPEED@SET`` (toward),
+``--wind SPEED@FROM`` (from), clockwise from north. The service commands are navfilter.cli_service's.
 """
 
 from __future__ import annotations
@@ -13,42 +13,8 @@ import sys
 import time
 from pathlib import Path
 
-KNOT_MPS = 1852.0 / 3600.0
-
-
-def parse_speed(text: str) -> float:
-    """'10kn' -> 5.144 m/s; '5' or '5mps' -> 5 m/s."""
-    value = text.strip().lower()
-    if value.endswith("kn") or value.endswith("kt"):
-        return float(value[:-2]) * KNOT_MPS
-    return float(value.removesuffix("m/s").removesuffix("mps"))
-
-
-def parse_duration(text: str) -> float:
-    value = text.strip().lower()
-    for suffix, scale in (("min", 60.0), ("h", 3600.0), ("s", 1.0)):
-        if value.endswith(suffix):
-            return float(value[: -len(suffix)]) * scale
-    return float(value)
-
-
-def parse_vector(text: str) -> tuple[float, float]:
-    """'SPEED@DIRECTION' -> (speed m/s, direction rad)."""
-    try:
-        speed, direction = text.split("@")
-        return parse_speed(speed), math.radians(float(direction))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected SPEED@DEGREES, got {text!r}") from exc
-
-
-def parse_datum(text: str):
-    from navfilter.core.geodesy import Datum
-
-    lat, lon = (float(x) for x in text.split(","))
-    if not (-90 < lat < 90 and -180 <= lon <= 180):
-        raise argparse.ArgumentTypeError(f"datum out of range: {text}")
-    return Datum(math.radians(lat), math.radians(lon))
-
+from navfilter import cli_service
+from navfilter.cli_args import add_tool_args, parse_datum, parse_duration, parse_speed, parse_vector
 
 def _add_simulate(sub):
     p = sub.add_parser("simulate", help="simulate a sea trial with the full sensor suite")
@@ -103,7 +69,8 @@ def _add_replay(sub):
     p.add_argument("--withhold", action="append", default=[], metavar="DEVICE@T0-T1",
                    help="drop a device's data T0..T1 s after the first message (repeatable; gps, gyrocompass, "
                         "speed_log, vru, rudder, propulsion)")
-    p.add_argument("--fusion-delay", type=float, default=0.5, help="s behind the newest arrival that is fused")
+    p.add_argument("--fusion-delay", type=float, help="s behind the newest arrival that is fused "
+                   "(default: the stream's, navfilter.core.filter.stream.FUSION_DELAY_S)")
     p.add_argument("--out", type=Path, help="estimate MCAP (estimate, health, foxglove.LocationFix channels)")
     p.add_argument("--csv", type=Path, help="estimate CSV")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -150,14 +117,27 @@ def _add_ship_tools(sub):
 
 def _add_healthcheck(sub):
     p = sub.add_parser("healthcheck", help="exit 0 if the daemon's health key reports a usable solution")
-    p.add_argument("--zenoh", type=Path, default=Path("config/zenoh-client.json5"), help="zenoh client config")
-    p.add_argument("--vessel", default="zeefakkel")
+    add_tool_args(p)
     p.add_argument("--timeout", type=float, default=5.0)
     p.add_argument("--require-full", action="store_true", help="anything but mode full is unhealthy")
 
 
+def version() -> str:
+    """The installed distribution's version, else the package's own (a source tree on PYTHONPATH)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("navfilter")
+    except PackageNotFoundError:
+        from navfilter import __version__
+
+        return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="navfilter", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"navfilter {version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_simulate(sub)
     _add_metrics(sub)
@@ -166,8 +146,6 @@ def build_parser() -> argparse.ArgumentParser:
     _add_ship_tools(sub)
     _add_healthcheck(sub)
     _add_bench(sub)
-    from navfilter import cli_service
-
     cli_service.add_commands(sub)
     return parser
 
@@ -224,6 +202,7 @@ def cmd_replay(args) -> int:
 
     from navfilter.adapters.replay import Withhold, run_replay, write_outputs
     from navfilter.core.filter.navigator import FilterOptions
+    from navfilter.core.filter.stream import FUSION_DELAY_S
 
     ship, suite, meta = _ship_and_suite_for(args.log, args.ship, args.sensors)
     withhold = [Withhold.parse(w) for w in args.withhold]
@@ -236,7 +215,8 @@ def cmd_replay(args) -> int:
 
     wall = time.perf_counter()
     outputs, nav, counts = run_replay(args.log, ship, suite, FilterOptions(model=args.model), withhold,
-                                      args.fusion_delay, progress=progress)
+                                      FUSION_DELAY_S if args.fusion_delay is None else args.fusion_delay,
+                                      progress=progress)
     wall = time.perf_counter() - wall
     if bar is not None:
         bar.close()
@@ -351,8 +331,6 @@ def cmd_bench(args) -> int:
 
 
 def main(argv=None) -> int:
-    from navfilter import cli_service
-
     args = build_parser().parse_args(argv)
     handlers = {"simulate": cmd_simulate, "trial-metrics": cmd_trial_metrics, "replay": cmd_replay,
                 "evaluate": cmd_evaluate, "ship": cmd_ship, "identify": cmd_identify, "healthcheck": cmd_healthcheck,

@@ -23,11 +23,10 @@ Threads (``[daemon] idle``): with ``sleep`` (the default) the zenoh callback onl
 puts it on an unbounded queue; it runs in zenoh's receiving thread (``indirect=False``), because the
 default hand-over to a Python thread can drop samples when that thread lags, and the main loop blocks on
 the queue. With ``spin`` zenoh keeps the samples in bounded FIFO channels and the main loop polls them
-without sleeping: one core busy all the time, for a lower latency (_SpinningReceiver). Either way the
-main loop fuses the samples; each
-state is published from the Navigator's ``on_state`` hook the moment it is made, before the
-rest of the step (the measurement that carried the filter past the grid time is fused after it).
-(Fusing inside the callback saves one thread wake-up, ~0.05 ms, but a slow step then
+without sleeping: one core busy all the time, for a lower latency (navfilter.adapters.zenoh.receivers).
+Either way the main loop fuses the samples; each state is published from the Navigator's ``on_state``
+hook the moment it is made, before the rest of the step (the measurement that carried the filter past the
+grid time is fused after it). (Fusing inside the callback saves one thread wake-up, ~0.05 ms, but a slow step then
 back-pressures the link, and under load samples were lost: measured, so not done.)
 """
 
@@ -35,235 +34,26 @@ from __future__ import annotations
 
 import json
 import math
-import queue
-import sys
 import threading
 import time
 from collections import Counter, deque
-from dataclasses import dataclass, fields
-from pathlib import Path
-from typing import Callable, TextIO
+from typing import Callable
 
 import zenoh
 
-from navfilter.adapters.nmea0183 import encode
 from navfilter.adapters.replay import make_stream
-from navfilter.adapters.zenoh.keys import (KeyKind, alive_key, check_part, config_key, health_key,
-                                           nmea_out_key, source_of, state_key, vessel_prefix)
-from navfilter.adapters.zenoh.session import load_config, open_session
-from navfilter.config import load_sensor_suite, load_ship, read_toml
-from navfilter.core.filter.navigator import FilterOptions, Output
+from navfilter.adapters.zenoh.keys import (KeyKind, alive_key, config_key, health_key, nmea_out_key, source_of,
+                                           state_key)
+from navfilter.adapters.zenoh.receivers import RECEIVERS
+from navfilter.adapters.zenoh.session import open_session
+from navfilter.core.filter.navigator import Output
 from navfilter.core.filter.stream import JSON, NMEA
-from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind
+from navfilter.service_config import ServiceConfig
+from navfilter.service_messages import NODE, JsonLog, finite_json, nmea_lines, percentiles_ms, state_message
 
-CLOCKS = ("arrival", "measurement")
-IDLE_STRATEGIES = ("sleep", "spin")
-_SPIN_CAPACITY = 100_000  # samples zenoh may hold for a spinning daemon before it back-pressures the link
-_SPIN_SWITCH_S = 0.0005  # interpreter switch interval while spinning: how long a query callback waits for the GIL
-NODE = "navfilter"
-NMEA_TALKER = "IN"  # NMEA 0183 talker of integrated navigation
-_DEFAULTS = {
-    "vessel": {"name": None, "ship": "zeefakkel", "sensors": "full"},
-    "zenoh": {"config": "zenoh.json5"},
-    "filter": {"model": "auto", "clock": "arrival", "fusion_delay_s": 0.5, "datum_deg": None,
-               "max_clock_offset_s": 60.0},
-    "output": {"state_rate_hz": 10.0, "health_rate_hz": 1.0, "nmea_rate_hz": 1.0},
-    "daemon": {"idle": "sleep"},
-    "timeouts_s": dict(FilterOptions().timeouts_s),
-}
 _LINGER_S = 0.5  # BLOCK puts drain before the session closes
 _LOG_EVERY_S = 1.0  # at most one log line per rejection reason per second
-
-
-class ConfigError(ValueError):
-    """The daemon's TOML configuration is unusable; the message names the file, section and key."""
-
-
-@dataclass(frozen=True)
-class ServiceConfig:
-    """The validated daemon configuration (config/navfilter.toml documents every key)."""
-
-    vessel: str
-    ship_name: str
-    sensors_name: str
-    ship: object
-    suite: object
-    zenoh_config: Path | dict
-    model: str = "auto"
-    clock: str = "arrival"
-    fusion_delay_s: float = 0.5
-    datum: Datum | None = None
-    max_clock_offset_s: float = 60.0
-    state_rate_hz: float = 10.0
-    health_rate_hz: float = 1.0
-    nmea_rate_hz: float = 1.0
-    timeouts_s: dict | None = None
-    idle: str = "sleep"
-    source: str = "<built in code>"
-
-    @property
-    def prefix(self) -> str:
-        return vessel_prefix(self.vessel)
-
-    def filter_options(self) -> FilterOptions:
-        """The Navigator's options: output period 1/state_rate_hz, the model and the timeouts."""
-        return FilterOptions(model=self.model, output_period_s=1.0 / self.state_rate_hz,
-                             timeouts_s=dict(self.timeouts_s or FilterOptions().timeouts_s))
-
-    def as_dict(self) -> dict:
-        """JSON of the running configuration (the ``config`` queryable): every setting, SI and degrees."""
-        settings = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("ship", "suite", "datum")}
-        datum = None if self.datum is None else [math.degrees(self.datum.lat_rad), math.degrees(self.datum.lon_rad)]
-        zenoh_config = str(self.zenoh_config) if isinstance(self.zenoh_config, Path) else self.zenoh_config
-        return settings | {"prefix": self.prefix, "datum_deg": datum, "zenoh_config": zenoh_config,
-                           "timeouts_s": dict(self.filter_options().timeouts_s)}
-
-
-def _number(where: str, value, low: float, high: float = math.inf, low_open: bool = True) -> float:
-    """A finite number in (low, high] (or [low, high]), else ConfigError naming the key."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{where} must be a number, got {value!r}")
-    if value < low or (low_open and value == low) or value > high:
-        bound = f"{'>' if low_open else '>='} {low}" + (f" and <= {high}" if high < math.inf else "")
-        raise ConfigError(f"{where} must be {bound}, got {value!r}")
-    return float(value)
-
-
-def _file(base: Path, ref: str) -> str | Path:
-    """A ship or sensor reference: a name stays a name (config/<kind>/), a path is relative to the TOML file."""
-    return base / ref if ref.endswith(".toml") or "/" in ref else ref
-
-
-def load_service_config(path: str | Path) -> ServiceConfig:
-    """``[vessel] [zenoh] [filter] [output] [timeouts_s] [daemon]`` of a daemon TOML, checked (ConfigError says
-    what)."""
-    path = Path(path)
-    try:
-        data = read_toml(path)
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot be read: {err}") from None
-    except ValueError as err:  # tomllib.TOMLDecodeError
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    try:
-        return _build_config(path, data)
-    except ConfigError as err:
-        raise ConfigError(f"{path}: {err}") from None
-
-
-def _build_config(path: Path, data: dict) -> ServiceConfig:
-    unknown = set(data) - set(_DEFAULTS)
-    if unknown:
-        raise ConfigError(f"unknown sections {sorted(unknown)}; known: {sorted(_DEFAULTS)}")
-    merged = {}
-    for section, defaults in _DEFAULTS.items():
-        given = data.get(section, {})
-        if not isinstance(given, dict):
-            raise ConfigError(f"[{section}] must be a table")
-        extra = set(given) - set(defaults)
-        if extra:
-            raise ConfigError(f"[{section}] unknown keys {sorted(extra)}; known: {sorted(defaults)}")
-        merged[section] = {**defaults, **given}
-    vessel, filt, out = merged["vessel"], merged["filter"], merged["output"]
-    if merged["daemon"]["idle"] not in IDLE_STRATEGIES:
-        raise ConfigError(f"[daemon] idle must be one of {IDLE_STRATEGIES}, got {merged['daemon']['idle']!r}")
-    if vessel["name"] is None:
-        raise ConfigError("[vessel] name is required (the zenoh prefix is nav/<name>)")
-    for key in ("name", "ship", "sensors"):
-        if not isinstance(vessel[key], str):
-            raise ConfigError(f"[vessel] {key} must be a string, got {vessel[key]!r}")
-    try:
-        check_part(vessel["name"], "[vessel] name")
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
-    if filt["clock"] not in CLOCKS:
-        raise ConfigError(f"[filter] clock must be one of {CLOCKS}, got {filt['clock']!r}")
-    if filt["model"] not in ("auto", "kinematic"):
-        raise ConfigError(f"[filter] model must be 'auto' or 'kinematic', got {filt['model']!r}")
-    datum = filt["datum_deg"]
-    if datum is not None:
-        if not (isinstance(datum, list) and len(datum) == 2):
-            raise ConfigError(f"[filter] datum_deg must be [lat, lon] in degrees, got {datum!r}")
-        datum = Datum(math.radians(_number("[filter] datum_deg latitude", datum[0], -90.0, 90.0)),
-                      math.radians(_number("[filter] datum_deg longitude", datum[1], -180.0, 180.0, low_open=False)))
-    rates = {key: _number(f"[output] {key}", out[key], 0.0, 1000.0) for key in _DEFAULTS["output"]}
-    for key in ("health_rate_hz", "nmea_rate_hz"):
-        if rates[key] > rates["state_rate_hz"]:
-            raise ConfigError(f"[output] {key} must not exceed state_rate_hz ({rates['state_rate_hz']})")
-    ratio = rates["state_rate_hz"] / rates["nmea_rate_hz"]
-    if abs(ratio - round(ratio)) > 1e-9:
-        raise ConfigError(f"[output] state_rate_hz / nmea_rate_hz must be a whole number, is {ratio:g}")
-    timeouts = {k: _number(f"[timeouts_s] {k}", v, 0.0) for k, v in merged["timeouts_s"].items()}
-    base = path.resolve().parent
-    if not isinstance(merged["zenoh"]["config"], str):
-        raise ConfigError(f"[zenoh] config must be a path string, got {merged['zenoh']['config']!r}")
-    zenoh_path = base / merged["zenoh"]["config"]
-    try:
-        ship, suite = load_ship(_file(base, vessel["ship"])), load_sensor_suite(_file(base, vessel["sensors"]))
-        load_config(zenoh_path)
-    except (FileNotFoundError, ValueError) as err:
-        raise ConfigError(str(err)) from None
-    return ServiceConfig(vessel["name"], vessel["ship"], vessel["sensors"], ship, suite, zenoh_path, filt["model"],
-                         filt["clock"], _number("[filter] fusion_delay_s", filt["fusion_delay_s"], 0.0, 60.0, False),
-                         datum, _number("[filter] max_clock_offset_s", filt["max_clock_offset_s"], 0.0),
-                         rates["state_rate_hz"], rates["health_rate_hz"], rates["nmea_rate_hz"], timeouts,
-                         merged["daemon"]["idle"], str(path))
-
-
-class JsonLog:
-    """Structured log: one JSON object per line (``t`` wall time, ``level``, ``event``, fields)."""
-
-    def __init__(self, stream: TextIO | None = None, clock: Callable[[], float] = time.time):
-        self._stream, self._clock = stream if stream is not None else sys.stderr, clock
-        self._lock = threading.Lock()
-
-    def __call__(self, level: str, event: str, **fields) -> None:
-        line = json.dumps(finite_json({"t": round(self._clock(), 6), "level": level, "event": event, **fields}),
-                          default=str)
-        with self._lock:
-            self._stream.write(line + "\n")
-            self._stream.flush()
-
-
-def finite_json(obj):
-    """The object made strict JSON (RFC 8259 has no NaN or Infinity): every non-finite float as None."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): finite_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite_json(v) for v in obj]
-    return obj
-
-
-def state_message(vessel: str, out: Output) -> dict:
-    """``navfilter.State``: the estimate's values (SI, radians) with its time of validity ``t``."""
-    return finite_json({"t": out.t_s, "vessel": vessel, **out.values})
-
-
-def nmea_lines(t_s: float, values: dict, fix_values: dict) -> list[str]:
-    """NMEA 0183 GGA, RMC, VTG, HDT, ROT of an estimate (IEC 61162-1), TAG-blocked with its time.
-
-    GGA quality 6 (estimated, dead reckoning) unless GPS aids the solution (mode full or no_heading),
-    then 1 with the receiver's satellites and HDOP (``fix_values`` of its last position)."""
-    aided = values["mode"] in ("full", "no_heading")
-    n_sats = int(min(max(fix_values.get("n_sats", 0), 0), 99)) if aided else 0
-    hdop = float(max(fix_values.get("hdop", 0.0), 0.0)) if aided else 0.0
-    lat, lon, sog, cog = values["lat_rad"], values["lon_rad"], values["sog_mps"], values["cog_rad"]
-    sentences = [encode.gga(t_s, lat, lon, 1 if aided else 6, n_sats, hdop, 0.0, talker=NMEA_TALKER),
-                 encode.rmc(t_s, lat, lon, sog, cog, talker=NMEA_TALKER), encode.vtg(sog, cog, talker=NMEA_TALKER),
-                 encode.hdt(values["heading_rad"], talker=NMEA_TALKER),
-                 encode.rot(values["r_radps"], talker=NMEA_TALKER)]
-    return [encode.with_tag(NODE, t_s, s) for s in sentences]
-
-
-def _percentiles_ms(samples_s) -> dict:
-    """Nearest-rank p50, p99 and max of durations in s, as ms."""
-    ordered = sorted(samples_s)
-    if not ordered:
-        return {"count": 0, "p50": None, "p99": None, "max": None}
-    rank = [ordered[min(len(ordered) - 1, math.ceil(q * len(ordered)) - 1)] * 1e3 for q in (0.5, 0.99)]
-    return {"count": len(ordered), "p50": rank[0], "p99": rank[1], "max": ordered[-1] * 1e3}
 
 
 class Daemon:
@@ -277,7 +67,7 @@ class Daemon:
                                   max_clock_offset_s=config.max_clock_offset_s, max_pending=20_000)
         self._pubs: dict = {}
         self._live = config.clock == "arrival"
-        self._samples = (_SpinningReceiver if config.idle == "spin" else _SleepingReceiver)(clock)
+        self._samples = RECEIVERS[config.idle](clock)
         self._latest_state: bytes | None = None
         self._config_json = json.dumps(finite_json(config.as_dict())).encode()
         self.counters = Counter()
@@ -440,107 +230,11 @@ class Daemon:
                          "json_messages": counts.json_messages, "states": self.counters["states"],
                          "nmea_out": self.counters["nmea_out"], "health": self.counters["health"],
                          "queue": self._samples.waiting()},
-            "latency_ms": _percentiles_ms(self._latency_s), "uptime_s": now - self._started})
+            "latency_ms": percentiles_ms(self._latency_s), "uptime_s": now - self._started})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
         self.counters["health"] += 1
         publisher.put(json.dumps(self.health_message(final)).encode())
-
-
-def _received(clock: Callable[[], float], sample: zenoh.Sample) -> tuple[float, str, bytes]:
-    """(arrival time, key, payload) of a sample, time-stamped now: what the main loop processes."""
-    return clock(), str(sample.key_expr), sample.payload.to_bytes()
-
-
-class _SleepingReceiver:
-    """Idle strategy ``sleep``: zenoh's receiving thread time-stamps each sample and puts it on an unbounded
-    queue (a callback with ``indirect=False``); the main loop blocks on the queue until a sample or a tick."""
-
-    def __init__(self, clock: Callable[[], float]):
-        self._clock, self._queue = clock, queue.SimpleQueue()
-
-    def handler(self) -> zenoh.handlers.Callback:
-        return zenoh.handlers.Callback(self._on_sample, indirect=False)
-
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._queue.put(_received(self._clock, sample))
-
-    def attach(self, subscribers: list) -> None:
-        """Nothing to keep: the callbacks fill the queue."""
-
-    def detach(self) -> None:
-        """Nothing to undo."""
-
-    def next(self, timeout_s: float) -> tuple[float, str, bytes] | None:
-        """(arrival time, key, payload) of the next sample, or None after ``timeout_s`` without one."""
-        try:
-            return self._queue.get(timeout=timeout_s)
-        except queue.Empty:
-            return None
-
-    def drain(self):
-        """The samples still queued once the subscribers are undeclared."""
-        while not self._queue.empty():
-            yield self._queue.get_nowait()
-
-    def waiting(self) -> int:
-        return self._queue.qsize()
-
-
-class _SpinningReceiver:
-    """Idle strategy ``spin``: zenoh holds the samples in one bounded FIFO channel per subscriber (filled
-    without Python, back-pressuring the link when full) and the main loop polls them without ever sleeping.
-
-    It keeps one core busy all the time and buys latency: on a virtual machine each sleep and wake-up
-    (a system call) leaves the interpreter's caches and branch predictors cold, and the hand-over to a
-    sleeping thread costs a wake-up (docs/zenoh.md, "Latency"). A sample is time-stamped when it is taken
-    off its channel: at most one sample's processing after its arrival."""
-
-    def __init__(self, clock: Callable[[], float]):
-        self._clock, self._channels, self._switch_s = clock, [], None
-
-    def handler(self) -> zenoh.handlers.FifoChannel:
-        return zenoh.handlers.FifoChannel(_SPIN_CAPACITY)
-
-    def attach(self, subscribers: list) -> None:
-        """Poll these subscribers' channels; the interpreter hands the GIL to a waiting thread (a query's
-        callback) after 0.5 ms instead of 5 ms, as the spinning loop never releases it by itself."""
-        self._channels = [subscriber.handler for subscriber in subscribers]
-        self._switch_s = sys.getswitchinterval()
-        sys.setswitchinterval(_SPIN_SWITCH_S)
-
-    def detach(self) -> None:
-        if self._switch_s is not None:
-            sys.setswitchinterval(self._switch_s)
-
-    def next(self, timeout_s: float) -> tuple[float, str, bytes] | None:
-        """As _SleepingReceiver.next, polling; the channel that gave a sample is polled last next time."""
-        channels, deadline = self._channels, time.monotonic() + timeout_s
-        while True:
-            for i, channel in enumerate(channels):
-                sample = channel.try_recv()
-                if sample is not None:
-                    channels.append(channels.pop(i))
-                    return _received(self._clock, sample)
-            if time.monotonic() >= deadline:
-                return None
-
-    def drain(self):
-        """The samples still in the channels once the subscribers are undeclared (then a channel raises when
-        empty)."""
-        for channel in self._channels:
-            while True:
-                try:
-                    sample = channel.try_recv()
-                except zenoh.ZError:
-                    break
-                if sample is None:
-                    break
-                yield _received(self._clock, sample)
-
-    def waiting(self) -> None:
-        """Unknown: zenoh's channel does not tell its length."""
-        return None
 
 
 def serve(config: ServiceConfig, stop: threading.Event, on_ready: Callable[[], None] | None = None,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from navfilter.adapters.mcap.trial_log import read_truth
-from navfilter.cli_service import DEMO_TRIAL, accuracy
+from navfilter.service_demo import DEMO_TRIAL, accuracy
 
 REPO = Path(__file__).resolve().parents[1]
 

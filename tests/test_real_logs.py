@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from navfilter.adapters.logs import interpolate_line_times, read_log
+from navfilter.adapters.log_times import interpolate_line_times
+from navfilter.adapters.logs import read_log
 from navfilter.core.angles import wrap_pi
 from navfilter.core.measurement import Kind
 
