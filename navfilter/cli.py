@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from navfilter import cli_service
-from navfilter.cli_args import add_tool_args, parse_datum, parse_duration, parse_speed, parse_vector
+from navfilter.cli_args import add_tool_args, given, parse_datum, parse_duration, parse_speed, parse_vector
 
 def _add_simulate(sub):
     p = sub.add_parser("simulate", help="simulate a sea trial with the full sensor suite")
@@ -118,7 +118,7 @@ def _add_ship_tools(sub):
 def _add_healthcheck(sub):
     p = sub.add_parser("healthcheck", help="exit 0 if the daemon's health key reports a usable solution")
     add_tool_args(p)
-    p.add_argument("--timeout", type=float, default=5.0)
+    p.add_argument("--timeout", type=float, help="s to wait for a health report (default: the check's)")
     p.add_argument("--require-full", action="store_true", help="anything but mode full is unhealthy")
 
 
@@ -283,7 +283,7 @@ def cmd_identify(args) -> int:
 def cmd_healthcheck(args) -> int:
     from navfilter.healthcheck import healthcheck
 
-    return healthcheck(args.zenoh, args.vessel, args.timeout, args.require_full)
+    return healthcheck(args.zenoh, args.vessel, require_full=args.require_full, **given(args, timeout="timeout_s"))
 
 
 def cmd_bench(args) -> int:

@@ -68,6 +68,13 @@ def add_tool_args(p) -> None:
     p.add_argument("--vessel", default=VESSEL, help="key prefix nav/<vessel>")
 
 
+def given(args, **parameters: str) -> dict:
+    """``{parameter: value}`` of the options (``option=parameter``) given on the command line: an option left
+    out (None) is not passed, so the called function's own default applies, its one home."""
+    return {parameter: getattr(args, option) for option, parameter in parameters.items()
+            if getattr(args, option) is not None}
+
+
 def stop_on_signals(duration_s: float | None = None) -> threading.Event:
     """An event set on SIGTERM or SIGINT (or after ``duration_s``): the command stops cleanly, exit 0."""
     stop = threading.Event()

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
-from navfilter.cli_args import add_tool_args, repo_path, stop_on_signals
+from navfilter.cli_args import add_tool_args, given, repo_path, stop_on_signals
 from navfilter.service_demo import DEMO_TRIAL
 
 
@@ -27,29 +27,31 @@ def add_commands(sub) -> None:
     add_tool_args(p)
     p.add_argument("--out", type=Path, required=True, help="MCAP to write")
     p.add_argument("--recover", type=Path, metavar="DAMAGED", help="rewrite a damaged log as --out instead")
-    p.add_argument("--flush-every", type=float, default=1.0, help="s between chunk flushes (crash loss bound)")
+    p.add_argument("--flush-every", type=float, help="s between chunk flushes (crash loss bound; default: the "
+                   "recorder's)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p = sub.add_parser("play", help="publish a trial log (MCAP) or NMEA text log on zenoh as the sensors sent it")
     add_tool_args(p)
     p.add_argument("log", type=Path)
-    p.add_argument("--rate", type=float, default=1.0, help="speed-up of real time (0: as fast as possible)")
+    p.add_argument("--rate", type=float, help="speed-up of real time (0: as fast as possible; default: the "
+                   "player's, real time)")
     p.add_argument("--wait", type=float, default=5.0, help="s to wait for subscribers before the first line")
     p = sub.add_parser("bridge", help="forward NMEA 0183 from UDP or a serial port to zenoh")
     kinds = p.add_subparsers(dest="link", required=True)
     udp = kinds.add_parser("udp", help="IEC 61162-450 style UDP datagrams")
-    udp.add_argument("--listen", default="127.0.0.1:10110", help="HOST:PORT to receive on")
+    udp.add_argument("--listen", help="HOST:PORT to receive on (default: the bridge's, on 127.0.0.1)")
     serial = kinds.add_parser("serial", help="a serial port (needs pyserial)")
     serial.add_argument("--device", required=True)
     serial.add_argument("--baud", type=int, default=4800)
     for q in (udp, serial):
         add_tool_args(q)
-        q.add_argument("--source", help="source name of untagged lines (default: udp / serial)")
+        q.add_argument("--source", help="source name of untagged lines (default: the bridge's, the link's name)")
     p = sub.add_parser("demo", help="daemon + player + live table in one process; accuracy against the truth")
     p.add_argument("--trial", type=repo_path, default=DEMO_TRIAL, help="trial MCAP with a /truth channel")
     p.add_argument("--rate", type=float, default=20.0, help="speed-up of the playback")
     p = sub.add_parser("bench-service", help="daemon latency (sample -> state) and soak at 10x rate")
-    p.add_argument("--minutes", type=float, default=1.0, help="length of the soak")
-    p.add_argument("--rate", type=float, default=10.0, help="speed-up of the soak (nominal rate multiple)")
+    p.add_argument("--minutes", type=float, help="length of the soak (default: the bench's)")
+    p.add_argument("--rate", type=float, help="speed-up of the soak (nominal rate multiple; default: the bench's)")
     p.add_argument("--idle", choices=(*IDLE_STRATEGIES, "both"), default="both",
                    help="the daemon's idle strategy ([daemon] idle in its TOML); both: one run each")
 
@@ -74,6 +76,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_record(args) -> int:
+    from navfilter.adapters.zenoh.keys import vessel_prefix
     from navfilter.adapters.zenoh.recorder import record, recover
     from navfilter.adapters.zenoh.session import open_session
 
@@ -83,17 +86,20 @@ def cmd_record(args) -> int:
         return 0
     stop = stop_on_signals(args.duration)
     with open_session(args.zenoh) as session:
-        stats = record(session, f"nav/{args.vessel}", args.out, stop, flush_every_s=args.flush_every)
+        stats = record(session, vessel_prefix(args.vessel), args.out, stop,
+                       **given(args, flush_every="flush_every_s"))
     print(json.dumps({"recorded": str(args.out), **stats.__dict__}))
     return 0
 
 
 def cmd_play(args) -> int:
+    from navfilter.adapters.zenoh.keys import vessel_prefix
     from navfilter.adapters.zenoh.player import play
     from navfilter.adapters.zenoh.session import open_session
 
     with open_session(args.zenoh) as session:
-        stats = play(session, f"nav/{args.vessel}", args.log, rate=args.rate, wait_matching_s=args.wait)
+        stats = play(session, vessel_prefix(args.vessel), args.log, wait_matching_s=args.wait,
+                     **given(args, rate="rate"))
         time.sleep(0.5)  # BLOCK puts drain before the session closes
     print(json.dumps({"published": stats.published, "skipped": stats.skipped, "sources": sorted(stats.sources),
                       "max_lag_s": stats.max_lag_s}))
@@ -102,15 +108,19 @@ def cmd_play(args) -> int:
 
 def cmd_bridge(args) -> int:
     from navfilter.adapters.zenoh.bridge import bridge_serial, bridge_udp
+    from navfilter.adapters.zenoh.keys import vessel_prefix
     from navfilter.adapters.zenoh.session import open_session
 
     stop = stop_on_signals()
+    prefix, options = vessel_prefix(args.vessel), given(args, source="source")
     with open_session(args.zenoh) as session:
         if args.link == "udp":
-            host, _, port = args.listen.rpartition(":")
-            stats = bridge_udp(session, f"nav/{args.vessel}", (host, int(port)), args.source or "udp", stop)
+            if args.listen is not None:
+                host, _, port = args.listen.rpartition(":")
+                options["listen"] = (host, int(port))
+            stats = bridge_udp(session, prefix, stop_event=stop, **options)
         else:
-            stats = bridge_serial(session, f"nav/{args.vessel}", args.device, args.baud, args.source or "serial", stop)
+            stats = bridge_serial(session, prefix, args.device, args.baud, stop_event=stop, **options)
     print(json.dumps(stats.__dict__))
     return 0
 
@@ -126,7 +136,7 @@ def cmd_bench_service(args) -> int:
 
     for idle in IDLE_STRATEGIES if args.idle == "both" else (args.idle,):
         print(f"== daemon with [daemon] idle = \"{idle}\"")
-        bench_service(args.minutes, args.rate, idle=idle)
+        bench_service(idle=idle, **given(args, minutes="minutes", rate="rate"))
     return 0
 
 

@@ -19,12 +19,13 @@ import threading
 import time
 from pathlib import Path
 
+from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
 from navfilter.cli_args import REPO, free_port
 
 SOAK_TRIAL = REPO / "replay" / "zeefakkel-survey-10min.mcap"
 
 
-def bench_service(minutes: float = 1.0, rate: float = 10.0, latency_s: float = 20.0, idle: str = "sleep",
+def bench_service(minutes: float = 1.0, rate: float = 10.0, latency_s: float = 20.0, idle: str = IDLE_STRATEGIES[0],
                   out=print) -> dict:
     """Daemon process over loopback: end-to-end latency (sensor sample published -> its state received)
     p50/p99 during ``latency_s`` s of trial at 1x, then a soak of ``minutes`` at ``rate`` x: daemon RSS
