@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from navfilter.adapters.zenoh.config_check import check_config
+from navfilter.adapters.zenoh.config_check import check_config, network_policy
 from navfilter.adapters.zenoh.session import MODES, load_config, loopback_config, open_session
 
 REPO = Path(__file__).resolve().parents[1]
@@ -162,3 +162,75 @@ def test_the_tls_and_acl_examples_in_the_client_config_are_valid_zenoh_config():
     assert json.loads(parsed["connect"].get_json("connect/endpoints"))[0].startswith("tls/")
     assert json.loads(parsed["transport"].get_json("transport/link/tls/enable_mtls")) is True
     assert json.loads(parsed["access_control"].get_json("access_control/default_permission")) == "deny"
+
+
+# ---- The network policy: adminspace, plugins, and the operator's allow_network -------------------
+
+@pytest.mark.parametrize("key,value", [
+    ("adminspace", {"enabled": True, "permissions": {"read": True, "write": True}}),
+    ("plugins_loading", {"enabled": True}),
+    ("plugins", {"rest": {"http_port": 8000}}),
+    ("plugins", {"rest": {"http_port": "8000"}}),
+    ("plugins", {"rest": {"http_port": "0.0.0.0:8000"}}),
+    ("plugins", {"rest": {"http_port": "192.168.1.2:8000"}}),
+    ("plugins", {"storage_manager": {"volumes": {}}}),
+])
+def test_a_writable_adminspace_or_a_plugin_that_may_listen_is_a_network_exposure(key, value):
+    problems = check_config(_with(BASE, key, value))
+    assert len(problems) == 1 and problems[0].startswith(key)
+    refused, warnings = network_policy(_with(BASE, key, value), allow_network=True)
+    assert refused == [] and warnings == problems
+
+
+@pytest.mark.parametrize("key,value", [
+    ("adminspace", {"enabled": True, "permissions": {"read": True, "write": False}}),
+    ("adminspace", {"enabled": False, "permissions": {"read": True, "write": True}}),
+    ("plugins", {"rest": {"http_port": "127.0.0.1:8000"}}),
+    ("plugins", {"rest": {"http_port": "localhost:8000"}}),
+    ("plugins", {"rest": {"http_port": "[::1]:8000"}}),
+])
+def test_a_read_only_adminspace_and_a_loopback_rest_plugin_pass(key, value):
+    assert check_config(_with(BASE, key, value)) == []
+
+
+LAN = _with(_with(_with(BASE, "listen/endpoints", ["tls/192.168.10.5:7447"]),
+                  "connect/endpoints", ["tcp/10.0.0.7:7447", "tcp/127.0.0.1:7448"]),
+            "scouting/multicast/enabled", True)
+
+
+def test_loopback_only_is_the_default_and_refuses_every_exposure():
+    refused, warnings = network_policy(LAN)
+    assert warnings == [] and refused == check_config(LAN)
+    assert [p.split(":")[0] for p in refused] == ["scouting/multicast/enabled", "listen/endpoints", "connect/endpoints"]
+
+
+def test_allow_network_turns_the_exposures_into_warnings_naming_each_endpoint():
+    refused, warnings = network_policy(LAN, allow_network=True)
+    assert refused == []
+    assert len(warnings) == 3
+    assert any("'tls/192.168.10.5:7447'" in w for w in warnings)
+    assert any("'tcp/10.0.0.7:7447'" in w and "plain TCP" in w for w in warnings)
+    assert not any("127.0.0.1:7448" in w for w in warnings)
+
+
+def test_allow_network_never_allows_shared_memory_or_a_config_zenoh_rejects():
+    refused, warnings = network_policy(_with(LAN, "transport/shared_memory/enabled", True), allow_network=True)
+    assert [p.split(":")[0] for p in refused] == ["transport/shared_memory/enabled"] and len(warnings) == 3
+    refused, warnings = network_policy(_with(LAN, "scouting/gossip/enabld", False), allow_network=True)
+    assert len(refused) == 1 and "enabld" in refused[0] and warnings == []
+
+
+def test_allow_network_must_be_a_bool():
+    with pytest.raises(TypeError, match="allow_network"):
+        network_policy(BASE, allow_network="yes")
+
+
+def test_load_config_with_allow_network_passes_each_warning_on(tmp_path):
+    path = tmp_path / "lan.json5"
+    path.write_text(json.dumps(LAN))
+    with pytest.raises(ValueError, match="loopback policy.*listen/endpoints"):
+        load_config(path)
+    seen = []
+    config = load_config(path, allow_network=True, on_warning=seen.append)
+    assert json.loads(config.get_json("listen/endpoints")) == ["tls/192.168.10.5:7447"]
+    assert seen == network_policy(LAN, allow_network=True)[1]

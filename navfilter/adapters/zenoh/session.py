@@ -1,16 +1,19 @@
-"""Opening zenoh sessions only with configs that pass the loopback policy (config_check).
+"""Opening zenoh sessions only with configs that pass the network policy (config_check).
 
 ``loopback_config`` builds the config dict every navfilter tool and test uses; ``load_config``
-reads a JSON5 file (zenoh 1.x config format); both are checked before zenoh sees them.
+reads a JSON5 file (zenoh 1.x config format); both are checked before zenoh sees them: loopback
+only, unless the caller passes the operator's ``allow_network`` (then the exposures are warnings).
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Callable
+
 import zenoh
 
-from navfilter.adapters.zenoh.config_check import check_config
+from navfilter.adapters.zenoh.config_check import network_policy
 
 MODES = ("peer", "client", "router")
 
@@ -34,29 +37,40 @@ def loopback_config(mode: str, listen_port: int | None = None, connect_port: int
     }
 
 
-def _raise_problems(config: Path | dict | zenoh.Config, origin: str) -> None:
-    problems = check_config(config)
-    if problems:
-        raise ValueError(f"{origin}: zenoh config breaks the loopback policy: " + "; ".join(problems))
+def _checked(config: Path | dict | zenoh.Config, origin: str, allow_network: bool,
+             on_warning: Callable[[str], None] | None) -> None:
+    refused, warnings = network_policy(config, allow_network)
+    if refused:
+        policy = "the loopback policy" if not allow_network else "the network policy"
+        raise ValueError(f"{origin}: zenoh config breaks {policy}: " + "; ".join(refused))
+    for warning in warnings:
+        if on_warning is not None:
+            on_warning(warning)
 
 
-def load_config(path: str | Path) -> zenoh.Config:
-    """A zenoh JSON5 config file (zenoh 1.x format) as zenoh.Config, checked by check_config.
+def load_config(path: str | Path, allow_network: bool = False,
+                on_warning: Callable[[str], None] | None = None) -> zenoh.Config:
+    """A zenoh JSON5 config file (zenoh 1.x format) as zenoh.Config, checked by config_check.
 
-    ValueError naming the offending keys when the file breaks the loopback policy or zenoh
-    rejects it."""
-    _raise_problems(Path(path), str(path))
+    ValueError naming the offending keys when zenoh rejects the file or it breaks the loopback
+    policy; with ``allow_network`` its network exposures are allowed and each goes to
+    ``on_warning`` (config_check.network_policy)."""
+    _checked(Path(path), str(path), allow_network, on_warning)
     return zenoh.Config.from_json5(Path(path).read_text(encoding="utf-8"))
 
 
-def open_session(path_or_config: str | Path | dict | zenoh.Config) -> zenoh.Session:
-    """``zenoh.open`` of a checked config: a JSON5 path, a config dict or a zenoh.Config."""
+def open_session(path_or_config: str | Path | dict | zenoh.Config, allow_network: bool = False,
+                 on_warning: Callable[[str], None] | None = None) -> zenoh.Session:
+    """``zenoh.open`` of a checked config: a JSON5 path, a config dict or a zenoh.Config.
+
+    Loopback only unless ``allow_network`` (the operator's ``[zenoh] allow_network``); then each
+    network exposure is passed to ``on_warning`` before the session opens."""
     if isinstance(path_or_config, (str, Path)):
-        return zenoh.open(load_config(path_or_config))
+        return zenoh.open(load_config(path_or_config, allow_network, on_warning))
     if isinstance(path_or_config, dict):
-        _raise_problems(path_or_config, "config")
+        _checked(path_or_config, "config", allow_network, on_warning)
         return zenoh.open(zenoh.Config.from_json5(json.dumps(path_or_config)))
     if isinstance(path_or_config, zenoh.Config):
-        _raise_problems(path_or_config, "config")
+        _checked(path_or_config, "config", allow_network, on_warning)
         return zenoh.open(path_or_config)
     raise TypeError(f"expected a path, a dict or a zenoh.Config, got {type(path_or_config).__name__}")
