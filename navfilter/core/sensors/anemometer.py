@@ -36,6 +36,9 @@ from navfilter.core.angles import wrap_pi
 from .common import LaggedVector, TruthSample, body_to_ned, lever_arm_velocity_body
 
 
+SPEED_UNITS = ("N", "M", "K")  # MWV speed units: knots, m/s, km/h
+
+
 @dataclass(frozen=True)
 class AnemometerParams:
     """Defaults: a masthead cup-and-vane anemometer 12 m above the waterline, MWV at 1 Hz in knots."""
@@ -55,7 +58,7 @@ class AnemometerParams:
     speed_units: str = "N"  # MWV speed units: N (knots), M (m/s) or K (km/h)
 
     def __post_init__(self):
-        if self.speed_units not in ("N", "M", "K"):
+        if self.speed_units not in SPEED_UNITS:
             raise ValueError(f"anemometer speed_units must be N, M or K, got {self.speed_units!r}")
         if self.smoothing_tau_s < 0.0 or self.rate_hz <= 0.0:
             raise ValueError("anemometer smoothing_tau_s must be >= 0 and rate_hz > 0")

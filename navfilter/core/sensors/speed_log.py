@@ -19,6 +19,9 @@ import numpy as np
 from .common import LaggedVector, TruthSample, lever_arm_velocity_body
 
 
+SPEED_LOG_KINDS = ("VBW", "VHW")  # dual-axis (VBW) or longitudinal only (VHW)
+
+
 @dataclass(frozen=True)
 class SpeedLogParams:
     """Defaults: a dual-axis EM log 15 m forward of midships, 2.2 m below the waterline."""
@@ -35,7 +38,7 @@ class SpeedLogParams:
     white_sigma_mps: float = 0.03
 
     def __post_init__(self):
-        if self.kind not in ("VBW", "VHW"):
+        if self.kind not in SPEED_LOG_KINDS:
             raise ValueError(f"speed log kind must be VBW or VHW, got {self.kind!r}")
 
 

@@ -4,21 +4,24 @@ Sections ``[gps]``, ``[gyrocompass]``, ``[speed_log]``, ``[vru]``, ``[rudder]``,
 ``[anemometer]``;
 a missing section means the ship has no such device. Keys are the fields of the parameter
 dataclasses (SI units, radians); keys ending in ``_deg`` are converted to ``_rad`` here, so the
-files can be written in the units a navigator reads.
+files can be written in the units a navigator reads. Values are checked against the fields' types
+(``navfilter.core.validate``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Mapping
 
+from navfilter.core.validate import ConfigError, build, check_value, table_of, where
+
 from .actuators import PropulsionSensorParams, RudderSensorParams
-from .anemometer import AnemometerParams
+from .anemometer import SPEED_UNITS, AnemometerParams
 from .gnss import GnssParams
 from .gyrocompass import GyrocompassParams
-from .speed_log import SpeedLogParams
-from .vru import VruParams
+from .speed_log import SPEED_LOG_KINDS, SpeedLogParams
+from .vru import VRU_SENTENCES, VruParams
 
 _SECTIONS = {
     "gps": GnssParams,
@@ -29,6 +32,8 @@ _SECTIONS = {
     "propulsion": PropulsionSensorParams,
     "anemometer": AnemometerParams,  # last: the simulator numbers the devices' random streams in this order
 }
+_CHOICES = {"speed_log": {"kind": SPEED_LOG_KINDS}, "vru": {"sentence": VRU_SENTENCES},
+            "anemometer": {"speed_units": SPEED_UNITS}}
 
 
 @dataclass(frozen=True)
@@ -47,32 +52,33 @@ class SensorSuite:
         return {name: getattr(self, name) for name in _SECTIONS if getattr(self, name) is not None}
 
 
-def _degrees_to_radians(key: str, value):
-    """`x_deg` -> (`x_rad`, radians); `x_deg_s` -> `x_rad_s`; `x_deg_min` (rate per minute) -> `x_rad_s`."""
+def _per_minute_to_per_second(value: float) -> float:
+    return math.radians(value) / 60.0
+
+
+def _degrees_to_radians(key: str):
+    """The field a file key fills and its unit conversion: `x_deg` -> `x_rad`, `x_deg_s` -> `x_rad_s`,
+    `x_deg_min` (a rate per minute) -> `x_rad_s`; any other key fills the field of its own name."""
     if key.endswith("_deg_min"):
-        return key[: -len("_deg_min")] + "_rad_s", math.radians(value) / 60.0
+        return key[: -len("_deg_min")] + "_rad_s", _per_minute_to_per_second
     for suffix, new in (("_deg_s", "_rad_s"), ("_deg", "_rad")):
         if key.endswith(suffix):
-            return key[: -len(suffix)] + new, math.radians(value)
-    return key, value
+            return key[: -len(suffix)] + new, math.radians
+    return key, None
 
 
 def suite_from_mapping(data: Mapping[str, Any], name: str = "custom") -> SensorSuite:
-    """Build a SensorSuite from a parsed sensor TOML; unknown sections or keys are errors."""
+    """Build a SensorSuite from a parsed sensor TOML; unknown sections or keys are errors.
+
+    Every value is checked against its field's type (navfilter.core.validate), before the unit
+    conversion and under the file's key: a bad one raises ConfigError naming ``[section] key``."""
     unknown = set(data) - set(_SECTIONS) - {"suite"}
     if unknown:
-        raise ValueError(f"unknown sensor sections: {sorted(unknown)}; known: {sorted(_SECTIONS)}")
-    built = {}
-    for section, cls in _SECTIONS.items():
-        if section not in data:
-            continue
-        table = dict(_degrees_to_radians(k, v) for k, v in data[section].items())
-        allowed = {f.name for f in fields(cls)}
-        bad = set(table) - allowed
-        if bad:
-            raise ValueError(f"[{section}] unknown keys {sorted(bad)}; allowed: {sorted(allowed)}")
-        for key, value in table.items():
-            if isinstance(value, list):
-                table[key] = tuple(value)
-        built[section] = cls(**table)
-    return SensorSuite(name=str(data.get("suite", {}).get("name", name)), **built)
+        raise ConfigError(f"{where(sorted(unknown, key=str)[0])}: unknown sensor section; known: {sorted(_SECTIONS)}")
+    built = {section: build(cls, data[section], section, choices=_CHOICES.get(section), units=_degrees_to_radians)
+             for section, cls in _SECTIONS.items() if section in data}
+    suite = table_of(data.get("suite", {}), "suite")
+    extra = sorted(set(suite) - {"name"}, key=str)
+    if extra:
+        raise ConfigError(f"{where('suite', extra[0])}: unknown key; allowed: ['name']")
+    return SensorSuite(name=check_value(suite.get("name", name), str, "[suite] name"), **built)

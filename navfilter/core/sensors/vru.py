@@ -24,6 +24,9 @@ from .common import TruthSample, body_to_ned, first_order_lag
 GRAVITY_MPS2 = 9.80665
 
 
+VRU_SENTENCES = ("PASHR", "TSS1")
+
+
 @dataclass(frozen=True)
 class VruParams:
     """Defaults: a mid-range VRU at the reference point (roll/pitch 0.05 deg, heave 5 cm or 5 %)."""
@@ -38,7 +41,7 @@ class VruParams:
     sentence: str = "PASHR"
 
     def __post_init__(self):
-        if self.sentence not in ("PASHR", "TSS1"):
+        if self.sentence not in VRU_SENTENCES:
             raise ValueError(f"VRU sentence must be PASHR or TSS1, got {self.sentence!r}")
 
 

@@ -1,8 +1,9 @@
 """Ship parameters: Wulder's lumped Inoue coefficients plus the physical data the model needs.
 
 One ship = one TOML file in ``config/ships/`` (see ``zeefakkel.toml`` for every key with its
-unit and source). This module turns the parsed TOML mapping into frozen dataclasses; it does
-no I/O (the CLI reads the file).
+unit and source). This module turns the parsed TOML mapping into frozen dataclasses, every value
+checked against its field's type (``navfilter.core.validate``: ConfigError naming the key); it
+does no I/O (the CLI reads the file).
 
 Glossary of the lumped coefficients (Wulder 1992, eq. 2.2.17), SI units:
 
@@ -17,10 +18,11 @@ with F = V_R^2 sin(alpha_R) the rudder inflow term and X_P the propulsion term
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, is_dataclass
 from typing import Any, Mapping
 
-from navfilter.core.disturbances.wind import WindageParams
+from navfilter.core.disturbances.wind import BLENDERMANN_COEFFICIENTS, WindageParams
+from navfilter.core.validate import ConfigError, build, check_value, field_types, shown, table_of, where
 
 PROPULSION_MODELS = ("I", "II")
 
@@ -125,56 +127,49 @@ class ShipParams:
         return self.hull.length_m
 
 
-def _build(cls, table: Mapping[str, Any], section: str):
-    known = {f.name for f in fields(cls)}
-    unknown = set(table) - known
-    if unknown:
-        raise ValueError(f"[{section}] unknown keys: {sorted(unknown)}")
-    try:
-        return cls(**table)
-    except TypeError as exc:
-        raise ValueError(f"[{section}] {exc}") from exc
+_SECTIONS = {"hull": Hull, "rudder": Rudder, "propulsion": Propulsion, "roll": Roll, "windage": WindageParams}
+_CHOICES = {"propulsion": {"model": PROPULSION_MODELS}, "windage": {"vessel_type": tuple(BLENDERMANN_COEFFICIENTS)}}
+_PROPULSION_DEFAULTS = {"c_u7": 0.0, "open_water_kt": [0.0, 0.0, 0.0]}  # model I ships leave them out
 
 
 def ship_from_mapping(data: Mapping[str, Any]) -> ShipParams:
-    """Build ShipParams from a parsed ship TOML (sections ship, hull, rudder, propulsion, roll, windage)."""
-    for section in ("ship", "hull", "rudder", "propulsion", "roll", "windage"):
+    """Build ShipParams from a parsed ship TOML (sections ship, hull, rudder, propulsion, roll, windage).
+
+    Every value is checked against its field's type (navfilter.core.validate); a bad one raises
+    ConfigError naming ``[section] key``. Other top-level tables are ignored (room for notes)."""
+    for section in ("ship", *_SECTIONS):
         if section not in data:
-            raise ValueError(f"ship file has no [{section}] section")
-    propulsion = dict(data["propulsion"])
-    propulsion["open_water_kt"] = tuple(float(x) for x in propulsion.get("open_water_kt", (0.0, 0.0, 0.0)))
-    propulsion.setdefault("c_u7", 0.0)
-    if propulsion.get("model") not in PROPULSION_MODELS:
-        raise ValueError(f"[propulsion] model must be one of {PROPULSION_MODELS}")
-    ship = data["ship"]
-    params = ShipParams(
-        name=str(ship["name"]),
-        hull=_build(Hull, data["hull"], "hull"),
-        rudder=_build(Rudder, data["rudder"], "rudder"),
-        propulsion=_build(Propulsion, propulsion, "propulsion"),
-        roll=_build(Roll, data["roll"], "roll"),
-        windage=_build(WindageParams, data["windage"], "windage"),
-        service_speed_mps=float(ship["service_speed_mps"]),
-    )
+            raise ConfigError(f"[{section}]: missing section")
+    ship_types = {name: kind for name, kind in field_types(ShipParams).items() if not is_dataclass(kind)}
+    ship = table_of(data["ship"], "ship")
+    unknown = sorted(set(ship) - set(ship_types), key=str)
+    if unknown:
+        raise ConfigError(f"{where('ship', unknown[0])}: unknown key; allowed: {sorted(ship_types)}")
+    top = {}
+    for name, kind in ship_types.items():
+        if name not in ship:
+            raise ConfigError(f"[ship] {name}: missing")
+        top[name] = check_value(ship[name], kind, f"[ship] {name}")
+    if not top["service_speed_mps"] > 0.0:
+        raise ConfigError(f"[ship] service_speed_mps: expected > 0, got {shown(ship['service_speed_mps'])}")
+    tables = {section: table_of(data[section], section) for section in _SECTIONS}
+    tables["propulsion"] = {**_PROPULSION_DEFAULTS, **tables["propulsion"]}
+    built = {section: build(cls, tables[section], section, choices=_CHOICES.get(section))
+             for section, cls in _SECTIONS.items()}
+    params = ShipParams(**top, **built)
     _check_physical(params)
     return params
 
 
 def _check_physical(p: ShipParams) -> None:
-    h = p.hull
-    positive = {
-        "hull.length_m": h.length_m,
-        "hull.mass_kg": h.mass_kg,
-        "hull.surge_mass_kg": h.surge_mass_kg,
-        "hull.sway_mass_kg": h.sway_mass_kg,
-        "hull.yaw_inertia_kg_m2": h.yaw_inertia_kg_m2,
-        "propulsion.diameter_m": p.propulsion.diameter_m,
-        "rudder.time_constant_s": p.rudder.time_constant_s,
-        "rudder.max_rate_rad_s": p.rudder.max_rate_rad_s,
-        "roll.natural_period_s": p.roll.natural_period_s,
-    }
-    bad = [k for k, v in positive.items() if not v > 0.0]
-    if bad:
-        raise ValueError(f"ship parameters must be positive: {bad}")
-    if not 0.0 <= p.propulsion.wake_fraction < 1.0 or not 0.0 <= p.propulsion.thrust_deduction < 1.0:
-        raise ValueError("propulsion wake_fraction and thrust_deduction must be in [0, 1)")
+    positive = ("hull.length_m", "hull.mass_kg", "hull.surge_mass_kg", "hull.sway_mass_kg", "hull.yaw_inertia_kg_m2",
+                "propulsion.diameter_m", "rudder.time_constant_s", "rudder.max_rate_rad_s", "roll.natural_period_s")
+    for dotted in positive:
+        section, key = dotted.split(".")
+        value = getattr(getattr(p, section), key)
+        if not value > 0.0:
+            raise ConfigError(f"[{section}] {key}: expected > 0, got {value!r}")
+    for key in ("wake_fraction", "thrust_deduction"):
+        value = getattr(p.propulsion, key)
+        if not 0.0 <= value < 1.0:
+            raise ConfigError(f"[propulsion] {key}: expected a fraction in [0, 1), got {value!r}")
