@@ -3,7 +3,7 @@
 The router config is the example of docs/zenoh.md ("A ship's network"), with only its listen
 endpoint and certificate paths replaced; every session has scouting and shared memory off and
 explicit tls/127.0.0.1 endpoints. The certificates come from the ``openssl`` command (the
-``cryptography`` package is not a dependency); without openssl the module is skipped.
+``cryptography`` package is not a dependency); without openssl those tests are skipped.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ OUTPUTS = ("state", "health", "nmea/out")
 NAMES = ("router", "navfilter", "sensor-gw", "bridge-display", "intruder")  # certificate common names
 SETTLE_S = 0.5  # after the last put the test waits this long for samples the ACL should have stopped
 
-pytestmark = pytest.mark.skipif(shutil.which("openssl") is None,
-                                reason="no openssl command to make the test CA and certificates")
+needs_openssl = pytest.mark.skipif(shutil.which("openssl") is None,
+                                   reason="no openssl command to make the test CA and certificates")
 
 
 def _openssl(cwd: Path, *args: str) -> None:
@@ -159,6 +159,7 @@ def _deliveries(pki: Path, acl: bool) -> set[tuple[str, str]]:
         return set(received) - {("health", "end")}
 
 
+@needs_openssl
 def test_tls_pub_sub_and_the_acl_lets_only_the_daemon_publish_outputs(pki):
     got = _deliveries(pki, acl=True)
     for key in OUTPUTS:
@@ -171,6 +172,7 @@ def test_tls_pub_sub_and_the_acl_lets_only_the_daemon_publish_outputs(pki):
     assert ("nmea/gps1", "navfilter") not in got  # the daemon publishes outputs only
 
 
+@needs_openssl
 def test_without_access_control_the_same_puts_are_all_delivered(pki):
     """The control: the denials above are the ACL's, not the setup's."""
     got = _deliveries(pki, acl=False)
@@ -179,6 +181,7 @@ def test_without_access_control_the_same_puts_are_all_delivered(pki):
             assert (key, name) in got
 
 
+@needs_openssl
 @pytest.mark.parametrize("who", ["other CA, CN navfilter", "no client certificate"])
 def test_a_node_without_a_certificate_of_the_ship_ca_cannot_connect(pki, rogue_pki, who):
     port = _free_port()
@@ -187,3 +190,42 @@ def test_a_node_without_a_certificate_of_the_ship_ca_cannot_connect(pki, rogue_p
                   else client_config(port, pki, None, None))
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
             zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
+
+
+# ---- `navfilter run` and [zenoh] allow_network (loopback only: the exposure is a writable adminspace) ----
+
+def _service_has_allow_network() -> bool:
+    from navfilter import service
+    return "allow_network" in service._DEFAULTS["zenoh"]
+
+
+@pytest.mark.skipif(not _service_has_allow_network(), reason="[zenoh] allow_network not wired into navfilter.service")
+def test_navfilter_run_takes_a_network_config_only_when_the_operator_allows_it(tmp_path):
+    import io
+
+    from navfilter.adapters.zenoh.session import loopback_config
+    from navfilter.service import ConfigError, JsonLog, load_service_config, serve
+
+    exposed = loopback_config("router", listen_port=_free_port())
+    exposed["adminspace"] = {"enabled": True, "permissions": {"read": True, "write": True}}
+    (tmp_path / "exposed.json5").write_text(json.dumps(exposed))
+    head = '[vessel]\nname = "v"\n[zenoh]\nconfig = "exposed.json5"\n'
+    for extra, message in (("", "adminspace/permissions/write"), ('allow_network = "yes"\n', "[zenoh] allow_network")):
+        (tmp_path / "navfilter.toml").write_text(head + extra)
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            load_service_config(tmp_path / "navfilter.toml")
+    (tmp_path / "navfilter.toml").write_text(head + "allow_network = true\n")
+    config = load_service_config(tmp_path / "navfilter.toml")
+    stream, stop, ready = io.StringIO(), threading.Event(), threading.Event()
+    thread = threading.Thread(target=serve, args=(config, stop, ready.set, JsonLog(stream)))
+    thread.start()
+    try:
+        assert ready.wait(10.0)
+    finally:
+        stop.set()
+        thread.join(10.0)
+    events = [json.loads(line) for line in stream.getvalue().splitlines()]
+    warnings = [e for e in events if e["event"] == "network_exposure"]
+    assert len(warnings) == 1 and warnings[0]["level"] == "warning"
+    assert warnings[0]["exposure"].startswith("adminspace/permissions/write")
+    assert [e["event"] for e in events].index("network_exposure") < [e["event"] for e in events].index("ready")
