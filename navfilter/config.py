@@ -1,8 +1,8 @@
 """Locating and reading the TOML configuration files (ships, sensor suites).
 
-This is the only place that resolves names to files: ``--ship zeefakkel`` means
-``config/ships/zeefakkel.toml`` (in the working directory, else in the installed repository);
-anything that looks like a path is read as given.
+This is the only place that resolves names to files: ``--ship zeefakkel`` means the bundled
+``ships/zeefakkel.toml`` (:mod:`navfilter.resources`); anything that looks like a path (a ``.toml``
+suffix or a folder part) is the user's own file, read as given.
 """
 
 from __future__ import annotations
@@ -10,24 +10,22 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+from navfilter import resources
 from navfilter.core.ship.params import ShipParams, ship_from_mapping
-
-REPO_CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 
 
 def resolve_config(kind: str, name_or_path: str | Path) -> Path:
-    """Path of a config file: a path as given, or ``config/<kind>/<name>.toml``."""
+    """Path of a config file: a path as given, or the bundled ``<kind>/<name>.toml``."""
     candidate = Path(name_or_path)
     if candidate.suffix == ".toml" or candidate.parent != Path("."):
         if not candidate.is_file():
             raise FileNotFoundError(f"no such {kind} file: {candidate}")
         return candidate
-    for base in (Path.cwd() / "config", REPO_CONFIG_DIR):
-        path = base / kind / f"{name_or_path}.toml"
-        if path.is_file():
-            return path
-    available = sorted(p.stem for p in (REPO_CONFIG_DIR / kind).glob("*.toml"))
-    raise FileNotFoundError(f"no {kind} named {name_or_path!r}; available: {', '.join(available)}")
+    path = resources.bundled_config(kind, str(name_or_path))
+    if path is None:
+        raise FileNotFoundError(f"no {kind} named {name_or_path!r}; available: "
+                                f"{', '.join(resources.bundled_names(kind))} (or give a path to a TOML file)")
+    return path
 
 
 def read_toml(path: str | Path) -> dict:
@@ -36,7 +34,7 @@ def read_toml(path: str | Path) -> dict:
 
 
 def load_ship(name_or_path: str | Path) -> ShipParams:
-    """ShipParams from ``config/ships/<name>.toml`` or a path."""
+    """ShipParams of a bundled ship name or a TOML path."""
     path = resolve_config("ships", name_or_path)
     try:
         return ship_from_mapping(read_toml(path))
@@ -45,7 +43,7 @@ def load_ship(name_or_path: str | Path) -> ShipParams:
 
 
 def load_sensor_suite(name_or_path: str | Path):
-    """SensorSuite from ``config/sensors/<name>.toml`` or a path."""
+    """SensorSuite of a bundled suite name or a TOML path."""
     from navfilter.core.sensors.suite import suite_from_mapping
 
     path = resolve_config("sensors", name_or_path)

@@ -1,0 +1,7 @@
+"""``python -m navfilter``: the same command line as the ``navfilter`` script."""
+
+import sys
+
+from navfilter.cli import main
+
+sys.exit(main())
