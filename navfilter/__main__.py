@@ -1,7 +1,8 @@
-"""``python -m navfilter``: the same command line as the ``navfilter`` script."""
+"""``python -m navfilter``: the command line (navfilter.cli)."""
 
 import sys
 
 from navfilter.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":
+    sys.exit(main())

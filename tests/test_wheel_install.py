@@ -97,8 +97,7 @@ def test_the_wheel_carries_the_data_and_not_the_tests(installed):
     with zipfile.ZipFile(installed.wheel) as wheel:
         names = set(wheel.namelist())
         expected = {f"navfilter/_data/{p.relative_to(REPO).as_posix()}": p for p in
-                    [*REPO.glob("config/*.toml"), *REPO.glob("config/*.json5"), *REPO.glob("config/ships/*.toml"),
-                     *REPO.glob("config/sensors/*.toml"), *REPO.glob("replay/zeefakkel-zigzag10.*")]}
+                    [*REPO.glob("config/**/*"), *REPO.glob("replay/zeefakkel-zigzag10.*")] if p.is_file()}
         expected |= {p.relative_to(REPO).as_posix(): p for p in REPO.glob("navfilter/schemas/*.json")}
         assert expected.keys() <= names
         for name, source in expected.items():
@@ -158,8 +157,9 @@ def test_run_with_the_bundled_daemon_config_and_healthcheck(installed, tmp_path)
     assert done.returncode == 1  # no daemon: unhealthy, never Docker's reserved 2
 
 
-@pytest.mark.xfail(strict=True, reason="needs the call-site edits of docs/install.md (cli.py, cli_service.py): "
-                                       "remove this mark once they are in")
+@pytest.mark.xfail(strict=True, reason="the demo trial default still points into a checkout (REPO / 'replay'), and "
+                                       "--version is not wired yet: remove this mark once both come from "
+                                       "navfilter.resources and the CLI")
 def test_defaults_find_the_bundled_files(installed):
     done = installed.navfilter("--version")
     assert done.returncode == 0 and installed.python("import navfilter; print(navfilter.__version__)") in done.stdout
