@@ -1,8 +1,10 @@
 """The package as a user gets it: ``python -m build`` (sdist, then the wheel from the sdist), the wheel
 installed with its declared dependencies into a fresh venv, and the commands run from a folder outside the
-checkout, with no PYTHONPATH, so that only what the wheel carries can be found.
+checkout, with no PYTHONPATH, so that only what the wheel carries can be found. Those tests are slow: the
+venv installs numpy, scipy, numba, zenoh and matplotlib from the package index.
 
-Slow: the venv installs numpy, scipy, numba, zenoh and matplotlib from the package index."""
+The first tests are fast: in a checkout, navfilter.resources finds the checkout's own files, and a
+user's file wins over a bundled one."""
 
 from __future__ import annotations
 
@@ -16,9 +18,44 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from navfilter import resources
+from navfilter.config import load_ship, resolve_config
 
-pytestmark = pytest.mark.slow
+REPO = Path(__file__).resolve().parents[1]
+slow = pytest.mark.slow
+
+
+def test_in_a_checkout_the_bundled_files_are_the_checkouts_own():
+    assert resources.config_dir() == (REPO / "config").resolve()
+    client = resources.config_file(resources.CLIENT_CONFIG)
+    assert client.read_bytes() == (REPO / "config/zenoh-client.json5").read_bytes()
+    assert resources.trial() == (REPO / "replay" / resources.DEMO_TRIAL).resolve()
+    assert resources.bundled_names("ships") == sorted(p.stem for p in (REPO / "config/ships").glob("*.toml"))
+    assert resources.schema_path("navfilter.Health") == REPO / "navfilter/schemas/navfilter.Health.json"
+
+
+def test_a_name_is_bundled_and_a_path_is_the_users_own(tmp_path, monkeypatch):
+    own = tmp_path / "config" / "ships" / "zeefakkel.toml"
+    own.parent.mkdir(parents=True)
+    own.write_text((REPO / "config/ships/zeefakkel.toml").read_text().replace("[ship]", "[not_a_ship_table]"))
+    monkeypatch.chdir(tmp_path)
+    assert resolve_config("ships", "zeefakkel") == (REPO / "config/ships/zeefakkel.toml").resolve()
+    # the bundled file, not ./config/ships/zeefakkel.toml (which has no [ship] table)
+    assert load_ship("zeefakkel").length_m == load_ship(REPO / "config/ships/zeefakkel.toml").length_m
+    with pytest.raises(ValueError, match="no \\[ship\\] section"):
+        load_ship("config/ships/zeefakkel.toml")  # a path: the user's file, read as given
+    with pytest.raises(FileNotFoundError, match="available: .*zeefakkel"):
+        load_ship("nosuchship")
+
+
+def test_command_line_files_fall_back_to_the_bundled_copy_only_when_missing(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert resources.given_or_bundled("config/navfilter.toml") == resources.config_file(resources.DAEMON_CONFIG)
+    assert resources.given_or_bundled(f"replay/{resources.DEMO_TRIAL}") == resources.trial()
+    assert resources.given_or_bundled("replay/not-bundled.mcap") == Path("replay/not-bundled.mcap")
+    (tmp_path / "config").mkdir()
+    (tmp_path / "config" / "navfilter.toml").write_text("[vessel]\nname = 'mine'\n")
+    assert resources.given_or_bundled("config/navfilter.toml") == Path("config/navfilter.toml")
 
 
 def _clean_env(home: Path) -> dict:
@@ -87,12 +124,14 @@ def _warnings(output: str) -> list[str]:
             and "byte-compiling is disabled" not in line]  # PYTHONDONTWRITEBYTECODE's note, not a warning
 
 
+@slow
 def test_the_installed_package_is_the_wheel_and_neither_build_nor_install_warns(installed):
     location = Path(installed.python("import navfilter; print(navfilter.__file__)"))
     assert installed.venv in location.parents and REPO not in location.parents
     assert _warnings(installed.build_output) == [] and _warnings(installed.install_output) == []
 
 
+@slow
 def test_the_wheel_carries_the_data_and_not_the_tests(installed):
     with zipfile.ZipFile(installed.wheel) as wheel:
         names = set(wheel.namelist())
@@ -106,6 +145,7 @@ def test_the_wheel_carries_the_data_and_not_the_tests(installed):
     assert any(name.endswith("dist-info/licenses/LICENSE") for name in names)
 
 
+@slow
 def test_help_from_the_script_and_from_python_m(installed):
     assert installed.navfilter("--help").returncode == 0
     done = subprocess.run([str(installed.bin("python")), "-m", "navfilter", "--help"], cwd=installed.work,
@@ -113,6 +153,7 @@ def test_help_from_the_script_and_from_python_m(installed):
     assert done.returncode == 0 and "simulate" in done.stdout
 
 
+@slow
 def test_simulate_and_replay_outside_the_checkout_with_bundled_ship_and_sensors(installed):
     done = installed.navfilter("simulate", "--trial", "zigzag", "--duration", "10", "--out", "s.mcap")
     assert done.returncode == 0, done.stderr
@@ -121,6 +162,7 @@ def test_simulate_and_replay_outside_the_checkout_with_bundled_ship_and_sensors(
     assert (installed.work / "e.mcap").stat().st_size > 0
 
 
+@slow
 def test_a_users_own_ship_file_overrides_by_path(installed):
     bundled = Path(installed.python("from navfilter import resources; print(resources.bundled_config('ships', "
                                     "'zeefakkel'))"))
@@ -132,6 +174,7 @@ def test_a_users_own_ship_file_overrides_by_path(installed):
     assert done.returncode != 0 and "zeefakkel" in done.stderr  # the error lists the bundled ships
 
 
+@slow
 def test_run_with_the_bundled_daemon_config_and_healthcheck(installed, tmp_path):
     """The bundled navfilter.toml (ship and sensors by bundled name) with its router on a free loopback port."""
     config_dir = Path(installed.python("from navfilter import resources; print(resources.config_dir())"))
@@ -157,6 +200,7 @@ def test_run_with_the_bundled_daemon_config_and_healthcheck(installed, tmp_path)
     assert done.returncode == 1  # no daemon: unhealthy, never Docker's reserved 2
 
 
+@slow
 @pytest.mark.xfail(strict=True, reason="the demo trial default still points into a checkout (REPO / 'replay'), and "
                                        "--version is not wired yet: remove this mark once both come from "
                                        "navfilter.resources and the CLI")
