@@ -1,8 +1,10 @@
 """navfilter command line: a thin shell over the core (argument parsing, files, exit codes).
 
-Units at this edge (navfilter.cli_args): speeds in m/s or with a ``kn`` suffix, angles in degrees,
-durations in seconds (or with ``s``/``min``/``h``). Directions: ``--current SPEED@SET`` (toward),
+Units at this edge (navfilter.cli_args): speeds in m/s or with a unit (``kn``, ``kts``, ``m/s``, ...), angles
+in degrees, durations in seconds (or with ``s``/``min``/``h``). Directions: ``--current SPEED@SET`` (toward),
 ``--wind SPEED@FROM`` (from), clockwise from north. The service commands are navfilter.cli_service's.
+Arguments are checked as they are parsed (exit code 2); an error at run time is one line (navfilter.errors,
+exit code 1), its traceback only with ``--debug``.
 """
 
 from __future__ import annotations
@@ -13,8 +15,13 @@ import sys
 import time
 from pathlib import Path
 
-from navfilter import cli_service
-from navfilter.cli_args import add_tool_args, given, parse_datum, parse_duration, parse_speed, parse_vector
+from navfilter import cli_service, errors
+from navfilter.cli_args import (add_tool_args, bounded, given, input_file, labelled, option_of, output_file,
+                                parse_current, parse_datum, parse_duration, parse_speed, parse_wind, parse_withhold,
+                                subcommands, trial_truth)
+from navfilter.errors import UserError
+
+POSITIVE = bounded(float, 0.0, low_open=True)
 
 def _add_simulate(sub):
     p = sub.add_parser("simulate", help="simulate a sea trial with the full sensor suite")
@@ -23,24 +30,24 @@ def _add_simulate(sub):
     p.add_argument("--trial", required=True, help="square, natural-stop, gradual-stop, acceleration, turning-circle, "
                                                   "zigzag, pull-out, spiral, williamson, survey")
     p.add_argument("--speed", type=parse_speed, help="approach speed, m/s or e.g. 10kn (default: service speed)")
-    p.add_argument("--rudder", type=float, default=20.0, help="rudder angle in degrees; sign = side (+ starboard)")
-    p.add_argument("--sea-state", type=int, default=0, help="WMO sea state 0-9 (0 = calm)")
-    p.add_argument("--wind", type=parse_vector, default=(0.0, 0.0), help="SPEED@FROM, m/s and degrees")
-    p.add_argument("--current", type=parse_vector, default=(0.0, 0.0), help="SPEED@SET (toward), m/s and degrees")
-    p.add_argument("--heading", type=float, default=0.0, help="initial heading, degrees")
+    p.add_argument("--rudder", type=bounded(float, -90.0, 90.0), default=20.0, help="rudder angle in degrees; sign = side (+ starboard)")
+    p.add_argument("--sea-state", type=bounded(int, 0, 9), default=0, help="WMO sea state 0-9 (0 = calm)")
+    p.add_argument("--wind", type=parse_wind, default=(0.0, 0.0), help="SPEED@FROM, m/s and degrees")
+    p.add_argument("--current", type=parse_current, default=(0.0, 0.0), help="SPEED@SET (toward), m/s and degrees")
+    p.add_argument("--heading", type=bounded(float), default=0.0, help="initial heading, degrees")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--duration", type=parse_duration, help="stop after this long (default: trial's own end)")
-    p.add_argument("--start", type=float, help="UNIX time of the trial start (default 1750000000)")
+    p.add_argument("--start", type=bounded(float, 0.0), help="UNIX time of the trial start (default 1750000000)")
     p.add_argument("--datum", type=parse_datum, help="LAT,LON of the NED origin in degrees (default 52,4)")
-    p.add_argument("--out", type=Path, help="trial MCAP")
-    p.add_argument("--nmea-log", type=Path, help="TAG-blocked NMEA 0183 text log")
-    p.add_argument("--truth-csv", type=Path, help="truth CSV")
+    p.add_argument("--out", type=output_file, help="trial MCAP")
+    p.add_argument("--nmea-log", type=output_file, help="TAG-blocked NMEA 0183 text log")
+    p.add_argument("--truth-csv", type=output_file, help="truth CSV")
     p.add_argument("--metrics", action="store_true", help="print the manoeuvring characteristics after simulating")
 
 
 def _add_metrics(sub):
     p = sub.add_parser("trial-metrics", help="IMO manoeuvring characteristics of a trial MCAP, from its truth")
-    p.add_argument("trial", type=Path)
+    p.add_argument("trial", type=input_file, help="trial MCAP written by navfilter simulate")
 
 
 def _add_bench(sub):
@@ -49,38 +56,38 @@ def _add_bench(sub):
                    help="sim: simulator speed on a 1-hour survey, full sensor suite; accuracy: filter accuracy, "
                         "outages, failures, Monte-Carlo consistency; speed: replay throughput and latency; real: the five real logs, GPS withheld; identify: GPS outages "
                         "with the identified against the true ship file")
-    p.add_argument("--runs", type=int, default=20, help="Monte-Carlo runs (accuracy)")
+    p.add_argument("--runs", type=bounded(int, 1), default=20, help="Monte-Carlo runs (accuracy)")
     p.add_argument("--parts", default="accuracy,outages,failures,consistency", help="accuracy: which tables")
     p.add_argument("--ship", default="zeefakkel", help="sim; accuracy: the ship of the consistency runs")
     p.add_argument("--sensors", default="full", help="accuracy: the sensor suite of the consistency runs")
     p.add_argument("--model", choices=["auto", "kinematic"], default="auto",
                    help="accuracy: the filter's process model in the consistency runs")
-    p.add_argument("--sea-state", type=int, default=4)
+    p.add_argument("--sea-state", type=bounded(int, 0, 9), default=4)
     p.add_argument("--duration", type=parse_duration, default=3600.0)
 
 
 def _add_replay(sub):
     p = sub.add_parser("replay", help="run the navigation filter over a recorded trial (MCAP or TAG-blocked NMEA)")
-    p.add_argument("log", type=Path)
+    p.add_argument("log", type=input_file, help="trial MCAP or TAG-blocked NMEA 0183 text log")
     p.add_argument("--ship", help="ship TOML or name (default: the log's metadata, else zeefakkel)")
     p.add_argument("--sensors", help="sensor TOML or name (default: the log's metadata, else default devices)")
     p.add_argument("--model", choices=["auto", "kinematic"], default="auto",
                    help="auto: ship model while rudder/propulsion inputs are fresh; kinematic: baseline")
-    p.add_argument("--withhold", action="append", default=[], metavar="DEVICE@T0-T1",
+    p.add_argument("--withhold", type=parse_withhold, action="append", default=[], metavar="DEVICE@T0-T1",
                    help="drop a device's data T0..T1 s after the first message (repeatable; gps, gyrocompass, "
                         "speed_log, vru, rudder, propulsion)")
-    p.add_argument("--fusion-delay", type=float, help="s behind the newest arrival that is fused "
+    p.add_argument("--fusion-delay", type=bounded(float, 0.0), help="s behind the newest arrival that is fused "
                    "(default: the stream's, navfilter.core.filter.stream.FUSION_DELAY_S)")
-    p.add_argument("--out", type=Path, help="estimate MCAP (estimate, health, foxglove.LocationFix channels)")
-    p.add_argument("--csv", type=Path, help="estimate CSV")
+    p.add_argument("--out", type=output_file, help="estimate MCAP (estimate, health, foxglove.LocationFix channels)")
+    p.add_argument("--csv", type=output_file, help="estimate CSV")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _add_evaluate(sub):
     p = sub.add_parser("evaluate", help="accuracy of estimates against a trial's truth (table, NEES, NIS, PSD)")
-    p.add_argument("estimate", type=Path, help="estimate MCAP from navfilter replay --out")
-    p.add_argument("--truth", type=Path, required=True, help="the simulated trial MCAP")
-    p.add_argument("--compare", action="append", default=[], metavar="LABEL=EST.mcap",
+    p.add_argument("estimate", type=input_file, help="estimate MCAP from navfilter replay --out")
+    p.add_argument("--truth", type=input_file, required=True, help="the simulated trial MCAP")
+    p.add_argument("--compare", type=labelled(input_file), action="append", default=[], metavar="LABEL=EST.mcap",
                    help="further estimates in the same table, e.g. kinematic=kin.mcap")
     p.add_argument("--label", default="model-based")
     p.add_argument("--report", type=Path, help="folder for report.md, report.json and PNG plots")
@@ -94,7 +101,7 @@ def _add_ship_tools(sub):
     for flag, text in (("--L", "length between perpendiculars, m"), ("--B", "beam, m"), ("--T", "draught, m"),
                        ("--Cb", "block coefficient"), ("--rudder-area", "area of one rudder, m^2"),
                        ("--prop-diameter", "propeller diameter, m")):
-        q.add_argument(flag, type=float, required=True, help=text)
+        q.add_argument(flag, type=POSITIVE, required=True, help=text)
     q.add_argument("--twin-screw", action="store_true")
     q.add_argument("--propulsion-model", choices=["I", "II"], default="I")
     q.add_argument("--speed", type=parse_speed, help="service speed (default: Froude number 0.2)")
@@ -102,23 +109,23 @@ def _add_ship_tools(sub):
                        ("--lateral-area", "lateral windage area, m^2 (default 0.08 L^2)"),
                        ("--loa", "length over all, m (default 1.05 L)"),
                        ("--lateral-centre", "centre of the lateral area forward of midships, m (default 0)")):
-        q.add_argument(flag, type=float, help=text)
+        q.add_argument(flag, type=bounded(float) if flag == "--lateral-centre" else POSITIVE, help=text)
     q.add_argument("--vessel-type", help="Blendermann (1994) type of the wind-load coefficients, e.g. 'research "
                    "vessel' (default: cargo vessel, loaded; the ship file's check lists the types)")
-    q.add_argument("--out", type=Path, required=True)
+    q.add_argument("--out", type=output_file, required=True)
     p = sub.add_parser("identify", help="identify the ship's coefficients from standard trials (Wulder's five steps)")
-    p.add_argument("trials", type=Path, nargs="+", help="trial MCAPs (type from their metadata)")
+    p.add_argument("trials", type=input_file, nargs="+", help="trial MCAPs (type from their metadata)")
     p.add_argument("--ship-template", required=True, help="ship TOML to start from")
-    p.add_argument("--out", type=Path, required=True, help="identified ship TOML")
+    p.add_argument("--out", type=output_file, required=True, help="identified ship TOML")
     p.add_argument("--report", type=Path, help="folder for the report (Markdown, JSON, PNG)")
-    p.add_argument("--trial-type", action="append", default=None, metavar="FILE=TYPE",
+    p.add_argument("--trial-type", type=labelled(str, "FILE=TYPE"), action="append", default=None, metavar="FILE=TYPE",
                    help="trial type per file when the metadata lacks it")
 
 
 def _add_healthcheck(sub):
     p = sub.add_parser("healthcheck", help="exit 0 if the daemon's health key reports a usable solution")
     add_tool_args(p)
-    p.add_argument("--timeout", type=float, help="s to wait for a health report (default: the check's)")
+    p.add_argument("--timeout", type=POSITIVE, help="s to wait for a health report (default: the check's)")
     p.add_argument("--require-full", action="store_true", help="anything but mode full is unhealthy")
 
 
@@ -138,6 +145,7 @@ def version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="navfilter", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"navfilter {version()}")
+    parser.add_argument("--debug", action="store_true", help="on an error, the traceback too")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_simulate(sub)
     _add_metrics(sub)
@@ -147,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_healthcheck(sub)
     _add_bench(sub)
     cli_service.add_commands(sub)
+    for _, command in subcommands(parser):  # after the command's name too: navfilter replay --debug ...
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return parser
 
 
@@ -155,16 +165,18 @@ def cmd_simulate(args) -> int:
     from navfilter.config import load_sensor_suite, load_ship
     from navfilter.core.sim import scenario
 
+    if not (args.out or args.nmea_log or args.truth_csv):
+        print("navfilter simulate: nothing to write: give --out, --nmea-log or --truth-csv", file=sys.stderr)
+        return errors.USAGE
     ship = load_ship(args.ship)
     suite = load_sensor_suite(args.sensors)
+    if args.speed is not None:
+        _check_ship_speed(ship, args.speed)
     setup = scenario.TrialSetup(
         ship_name=args.ship, trial=args.trial, speed_mps=args.speed, rudder_rad=math.radians(args.rudder),
         sea_state=args.sea_state, wind=args.wind, current=args.current, heading_rad=math.radians(args.heading),
         seed=args.seed, duration_s=args.duration, start_time_s=args.start, datum=args.datum)
     events, metadata = scenario.build(ship, suite, setup)
-    if not (args.out or args.nmea_log or args.truth_csv):
-        print("nothing to write: give --out, --nmea-log or --truth-csv", file=sys.stderr)
-        return 2
     wall = time.perf_counter()
     counts = write_trial(events, suite, metadata, args.out, args.nmea_log, args.truth_csv)
     wall = time.perf_counter() - wall
@@ -175,13 +187,30 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _check_ship_speed(ship, speed_mps: float) -> None:
+    """A speed the ship can hold on a straight course (a propeller setting exists), else a UserError."""
+    from navfilter.adapters.nmea0183.encode import KNOT_MPS
+    from navfilter.core.ship.linear import straight_line_inputs
+
+    try:
+        straight_line_inputs(ship, speed_mps)
+    except ValueError:  # no root of the surge balance within the propeller's range
+        raise UserError(f"--speed {speed_mps / KNOT_MPS:.1f} kn is outside the range of ship {ship.name}: no "
+                        f"propeller setting holds it (service speed {ship.service_speed_mps / KNOT_MPS:.1f} kn) "
+                        "— give a lower --speed") from None
+
+
 def cmd_trial_metrics(args) -> int:
-    from navfilter.adapters.mcap.trial_log import read_metadata, read_truth
+    from navfilter.adapters.mcap.trial_log import read_metadata
     from navfilter.core.sim.scenario import characteristics
 
     metadata = read_metadata(args.trial)
-    truth = read_truth(args.trial)
-    print(characteristics(metadata, truth))
+    truth = trial_truth(args.trial, "trial", "trial-metrics")
+    try:
+        print(characteristics(metadata, truth))
+    except ValueError as err:  # the manoeuvre is not in the log
+        raise UserError(f"{args.trial} ({metadata.get('trial', '?')} trial, {truth['t'][-1] - truth['t'][0]:.0f} s): "
+                        f"{err} — simulate the trial without --duration or with a longer one") from None
     return 0
 
 
@@ -204,22 +233,26 @@ def cmd_replay(args) -> int:
     from navfilter.core.filter.navigator import FilterOptions
     from navfilter.core.filter.stream import FUSION_DELAY_S
 
+    if args.log.suffix.lower() == ".csv":
+        raise UserError(f"{args.log} is a CSV; replay reads a trial MCAP or a TAG-blocked NMEA 0183 log")
     ship, suite, meta = _ship_and_suite_for(args.log, args.ship, args.sensors)
-    withhold = [Withhold.parse(w) for w in args.withhold]
-    bar = None if args.quiet else tqdm(unit="msg", desc="replay", leave=False)
+    withhold = [Withhold.parse(w) for w in args.withhold]  # checked at parse time (cli_args.parse_withhold)
+    bar = []  # drawn at the first progress report, after the log has been read: an error comes first
 
     def progress(done, total):
-        if bar is not None:
-            bar.total = total
-            bar.update(done - bar.n)
+        if not args.quiet:
+            bar[:] = bar or [tqdm(total=total, unit="msg", desc="replay", leave=False)]
+            bar[0].update(done - bar[0].n)
 
     wall = time.perf_counter()
-    outputs, nav, counts = run_replay(args.log, ship, suite, FilterOptions(model=args.model), withhold,
-                                      FUSION_DELAY_S if args.fusion_delay is None else args.fusion_delay,
-                                      progress=progress)
+    try:
+        outputs, nav, counts = run_replay(args.log, ship, suite, FilterOptions(model=args.model), withhold,
+                                          FUSION_DELAY_S if args.fusion_delay is None else args.fusion_delay,
+                                          progress=progress)
+    finally:
+        for b in bar:
+            b.close()
     wall = time.perf_counter() - wall
-    if bar is not None:
-        bar.close()
     states = [o for o in outputs if o.kind == "state"]
     health = nav.health_report()
     metadata = {"source_log": str(args.log), "ship": ship.name, "sensor_suite": suite.name, "model": args.model,
@@ -239,10 +272,8 @@ def cmd_replay(args) -> int:
 def cmd_evaluate(args) -> int:
     from navfilter.adapters.evaluate_io import evaluate, format_table
 
-    estimates = {args.label: args.estimate}
-    for item in args.compare:
-        label, _, path = item.partition("=")
-        estimates[label] = Path(path)
+    estimates = {args.label: args.estimate} | dict(args.compare)
+    trial_truth(args.truth, "--truth", "evaluate")
     results = evaluate(estimates, args.truth, args.report)
     print(format_table(results))
     if args.report:
@@ -265,13 +296,24 @@ def cmd_ship(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    from navfilter.adapters.sysid_io import identify, tqdm_progress
+    from tqdm import tqdm
+
+    from navfilter.adapters.mcap.trial_log import read_metadata
+    from navfilter.adapters.sysid_io import identify
 
     types = None
     if args.trial_type:
-        given = {Path(k): v for k, _, v in (item.partition("=") for item in args.trial_type)}
+        given = {Path(k): v for k, v in args.trial_type}
         types = [given.get(path) for path in args.trials]
-    result = identify(args.trials, args.ship_template, args.out, args.report, types, tqdm_progress())
+    for path in args.trials:  # each a navfilter trial log, before the bar is drawn
+        read_metadata(path)
+    with tqdm(total=100, unit="%", leave=False) as bar:  # closed before an error is printed
+
+        def progress(message: str, fraction: float) -> None:
+            bar.set_description_str(message[:40])
+            bar.update(max(0, round(fraction * 100) - bar.n))
+
+        result = identify(args.trials, args.ship_template, args.out, args.report, types, progress)
     for message in result.messages:
         print(message)
     for name, figures in result.validation.items():
@@ -331,15 +373,21 @@ def cmd_bench(args) -> int:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; an error ends it with one line on stderr (navfilter.errors) and exit code 1 or 2."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
     handlers = {"simulate": cmd_simulate, "trial-metrics": cmd_trial_metrics, "replay": cmd_replay,
                 "evaluate": cmd_evaluate, "ship": cmd_ship, "identify": cmd_identify, "healthcheck": cmd_healthcheck,
                 "bench": cmd_bench} | cli_service.HANDLERS
     try:
         return handlers[args.command](args)
-    except (FileNotFoundError, ValueError) as exc:
-        print(f"navfilter {args.command}: {exc}", file=sys.stderr)
-        return 2
+    except (Exception, KeyboardInterrupt) as exc:
+        if args.debug:
+            raise
+        message, code = errors.describe(exc, getattr(args, "zenoh", None),
+                                        lambda filename: option_of(parser, args, filename))
+        print(f"navfilter {args.command}: {message}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

@@ -10,12 +10,11 @@ SIGTERM/SIGINT stop them cleanly (exit 0).
 from __future__ import annotations
 
 import json
-import sys
 import time
-from pathlib import Path
 
 from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
-from navfilter.cli_args import add_tool_args, given, repo_path, stop_on_signals
+from navfilter.cli_args import (add_tool_args, bounded, given, host_port, input_file, output_file, parse_duration,
+                                repo_file, repo_path, stop_on_signals)
 from navfilter.service_demo import DEMO_TRIAL
 
 
@@ -25,47 +24,43 @@ def add_commands(sub) -> None:
     p.add_argument("--config", type=repo_path, default="config/navfilter.toml", help="daemon TOML")
     p = sub.add_parser("record", help="record everything under nav/<vessel>/ into an MCAP trial log")
     add_tool_args(p)
-    p.add_argument("--out", type=Path, required=True, help="MCAP to write")
-    p.add_argument("--recover", type=Path, metavar="DAMAGED", help="rewrite a damaged log as --out instead")
-    p.add_argument("--flush-every", type=float, help="s between chunk flushes (crash loss bound; default: the "
+    p.add_argument("--out", type=output_file, required=True, help="MCAP to write")
+    p.add_argument("--recover", type=input_file, metavar="DAMAGED", help="rewrite a damaged log as --out instead")
+    p.add_argument("--flush-every", type=bounded(float, 0.0, low_open=True), help="s between chunk flushes (crash loss bound; default: the "
                    "recorder's)")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--duration", type=parse_duration, help="stop after this long (s, or with s/min/h)")
     p = sub.add_parser("play", help="publish a trial log (MCAP) or NMEA text log on zenoh as the sensors sent it")
     add_tool_args(p)
-    p.add_argument("log", type=Path)
-    p.add_argument("--rate", type=float, help="speed-up of real time (0: as fast as possible; default: the "
+    p.add_argument("log", type=input_file, help="trial MCAP or TAG-blocked NMEA 0183 text log")
+    p.add_argument("--rate", type=bounded(float, 0.0), help="speed-up of real time (0: as fast as possible; default: the "
                    "player's, real time)")
-    p.add_argument("--wait", type=float, default=5.0, help="s to wait for subscribers before the first line")
+    p.add_argument("--wait", type=bounded(float, 0.0), default=5.0, help="s to wait for subscribers before the first line")
     p = sub.add_parser("bridge", help="forward NMEA 0183 from UDP or a serial port to zenoh")
     kinds = p.add_subparsers(dest="link", required=True)
     udp = kinds.add_parser("udp", help="IEC 61162-450 style UDP datagrams")
-    udp.add_argument("--listen", help="HOST:PORT to receive on (default: the bridge's, on 127.0.0.1)")
+    udp.add_argument("--listen", type=host_port, help="HOST:PORT to receive on (default: the bridge's, on 127.0.0.1)")
     serial = kinds.add_parser("serial", help="a serial port (needs pyserial)")
     serial.add_argument("--device", required=True)
-    serial.add_argument("--baud", type=int, default=4800)
+    serial.add_argument("--baud", type=bounded(int, 1), default=4800)
     for q in (udp, serial):
         add_tool_args(q)
         q.add_argument("--source", help="source name of untagged lines (default: the bridge's, the link's name)")
     p = sub.add_parser("demo", help="daemon + player + live table in one process; accuracy against the truth")
-    p.add_argument("--trial", type=repo_path, default=DEMO_TRIAL, help="trial MCAP with a /truth channel")
-    p.add_argument("--rate", type=float, default=20.0, help="speed-up of the playback")
+    p.add_argument("--trial", type=repo_file, default=DEMO_TRIAL, help="trial MCAP with a /truth channel")
+    p.add_argument("--rate", type=bounded(float, 0.0, low_open=True), default=20.0, help="speed-up of the playback")
     p = sub.add_parser("bench-service", help="daemon latency (sample -> state) and soak at 10x rate")
-    p.add_argument("--minutes", type=float, help="length of the soak (default: the bench's)")
-    p.add_argument("--rate", type=float, help="speed-up of the soak (nominal rate multiple; default: the bench's)")
+    p.add_argument("--minutes", type=bounded(float, 0.0, low_open=True), help="length of the soak (default: the bench's)")
+    p.add_argument("--rate", type=bounded(float, 0.0, low_open=True), help="speed-up of the soak (nominal rate multiple; default: the bench's)")
     p.add_argument("--idle", choices=(*IDLE_STRATEGIES, "both"), default="both",
                    help="the daemon's idle strategy ([daemon] idle in its TOML); both: one run each")
 
 
 def cmd_run(args) -> int:
     from navfilter.service import serve
-    from navfilter.service_config import ConfigError, load_service_config
+    from navfilter.service_config import load_service_config
     from navfilter.service_messages import JsonLog
 
-    try:
-        config = load_service_config(args.config)
-    except ConfigError as err:
-        print(f"navfilter run: {err}", file=sys.stderr)
-        return 2
+    config = load_service_config(args.config)  # a ConfigError: exit code 2 (navfilter.errors)
     log = JsonLog()
     try:
         serve(config, stop_on_signals(), log=log)
@@ -116,8 +111,7 @@ def cmd_bridge(args) -> int:
     with open_session(args.zenoh) as session:
         if args.link == "udp":
             if args.listen is not None:
-                host, _, port = args.listen.rpartition(":")
-                options["listen"] = (host, int(port))
+                options["listen"] = args.listen
             stats = bridge_udp(session, prefix, stop_event=stop, **options)
         else:
             stats = bridge_serial(session, prefix, args.device, args.baud, stop_event=stop, **options)

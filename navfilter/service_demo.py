@@ -14,7 +14,8 @@ import threading
 import time
 from pathlib import Path
 
-from navfilter.cli_args import REPO, free_port
+from navfilter.cli_args import REPO, free_port, trial_truth
+from navfilter.errors import UserError
 
 DEMO_TRIAL = REPO / "replay" / "zeefakkel-zigzag10.mcap"
 SETTLE_S = 30.0  # accuracy is reported after the filter has settled
@@ -71,6 +72,7 @@ def run_demo(trial: Path, rate: float) -> int:
     from navfilter.service import Daemon
     from navfilter.service_messages import JsonLog
 
+    trial_truth(trial, "--trial", "demo")  # the accuracy at the end needs it: checked before the run
     port = free_port()
     config = _demo_config(trial, port)
     stop, ready, states, played = threading.Event(), threading.Event(), [], {}
@@ -97,8 +99,8 @@ def run_demo(trial: Path, rate: float) -> int:
             time.sleep(0.2)
     wall = time.monotonic() - wall
     if len(states) < 2:
-        print("no estimates received", file=sys.stderr)
-        return 1
+        raise UserError(f"no estimates from the daemon in {wall:.0f} s: does {trial} hold GPS and gyrocompass "
+                        "lines? (navfilter replay shows what the filter makes of it)")
     acc = accuracy(states, trial)
     health = daemon.health_message()
     print(f"{len(states)} estimates over {states[-1]['t'] - states[0]['t']:.0f} s of trial in {wall:.1f} s; "
