@@ -204,8 +204,8 @@ def cmd_trial_metrics(args) -> int:
     from navfilter.adapters.mcap.trial_log import read_metadata
     from navfilter.core.sim.scenario import characteristics
 
-    metadata = read_metadata(args.trial)
     truth = trial_truth(args.trial, "trial", "trial-metrics")
+    metadata = read_metadata(args.trial)
     try:
         print(characteristics(metadata, truth))
     except ValueError as err:  # the manoeuvre is not in the log

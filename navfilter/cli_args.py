@@ -198,7 +198,10 @@ def repo_path(text: str) -> Path:
 
 def repo_file(text: str) -> Path:
     """:func:`repo_path` of a file that must exist."""
-    return input_file(repo_path(text))
+    path = repo_path(text)
+    if not path.exists() and path != Path(text):
+        _fail(f"no such file: {text} (nor {path}; check the path)")
+    return input_file(path)
 
 
 def trial_truth(path: Path, option: str, command: str) -> dict:

@@ -14,14 +14,14 @@ import time
 
 from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
 from navfilter.cli_args import (add_tool_args, bounded, given, host_port, input_file, output_file, parse_duration,
-                                repo_file, repo_path, stop_on_signals)
+                                repo_file, stop_on_signals)
 from navfilter.service_demo import DEMO_TRIAL
 
 
 def add_commands(sub) -> None:
     """Register the service sub-commands on the main parser's sub-parsers."""
     p = sub.add_parser("run", help="the navfilter daemon on zenoh (inputs nav/<vessel>/nmea/*, json/*)")
-    p.add_argument("--config", type=repo_path, default="config/navfilter.toml", help="daemon TOML")
+    p.add_argument("--config", type=repo_file, default="config/navfilter.toml", help="daemon TOML")
     p = sub.add_parser("record", help="record everything under nav/<vessel>/ into an MCAP trial log")
     add_tool_args(p)
     p.add_argument("--out", type=output_file, required=True, help="MCAP to write")
