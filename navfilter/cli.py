@@ -16,12 +16,10 @@ import time
 from pathlib import Path
 
 from navfilter import cli_service, errors
-from navfilter.cli_args import (add_tool_args, bounded, given, input_file, labelled, option_of, output_file,
-                                parse_current, parse_datum, parse_duration, parse_speed, parse_wind, parse_withhold,
-                                subcommands, trial_truth)
+from navfilter.cli_args import (NON_NEGATIVE, POSITIVE, add_tool_args, bounded, check_ship_speed, given, input_file,
+                                labelled, option_of, output_file, parse_current, parse_datum, parse_duration,
+                                parse_speed, parse_wind, parse_withhold, subcommands, trial_truth)
 from navfilter.errors import UserError
-
-POSITIVE = bounded(float, 0.0, low_open=True)
 
 def _add_simulate(sub):
     p = sub.add_parser("simulate", help="simulate a sea trial with the full sensor suite")
@@ -30,14 +28,15 @@ def _add_simulate(sub):
     p.add_argument("--trial", required=True, help="square, natural-stop, gradual-stop, acceleration, turning-circle, "
                                                   "zigzag, pull-out, spiral, williamson, survey")
     p.add_argument("--speed", type=parse_speed, help="approach speed, m/s or e.g. 10kn (default: service speed)")
-    p.add_argument("--rudder", type=bounded(float, -90.0, 90.0), default=20.0, help="rudder angle in degrees; sign = side (+ starboard)")
+    p.add_argument("--rudder", type=bounded(float, -90.0, 90.0), default=20.0,
+                   help="rudder angle in degrees; sign = side (+ starboard)")
     p.add_argument("--sea-state", type=bounded(int, 0, 9), default=0, help="WMO sea state 0-9 (0 = calm)")
     p.add_argument("--wind", type=parse_wind, default=(0.0, 0.0), help="SPEED@FROM, m/s and degrees")
     p.add_argument("--current", type=parse_current, default=(0.0, 0.0), help="SPEED@SET (toward), m/s and degrees")
     p.add_argument("--heading", type=bounded(float), default=0.0, help="initial heading, degrees")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--duration", type=parse_duration, help="stop after this long (default: trial's own end)")
-    p.add_argument("--start", type=bounded(float, 0.0), help="UNIX time of the trial start (default 1750000000)")
+    p.add_argument("--start", type=NON_NEGATIVE, help="UNIX time of the trial start (default 1750000000)")
     p.add_argument("--datum", type=parse_datum, help="LAT,LON of the NED origin in degrees (default 52,4)")
     p.add_argument("--out", type=output_file, help="trial MCAP")
     p.add_argument("--nmea-log", type=output_file, help="TAG-blocked NMEA 0183 text log")
@@ -74,9 +73,9 @@ def _add_replay(sub):
     p.add_argument("--model", choices=["auto", "kinematic"], default="auto",
                    help="auto: ship model while rudder/propulsion inputs are fresh; kinematic: baseline")
     p.add_argument("--withhold", type=parse_withhold, action="append", default=[], metavar="DEVICE@T0-T1",
-                   help="drop a device's data T0..T1 s after the first message (repeatable; gps, gyrocompass, "
-                        "speed_log, vru, rudder, propulsion)")
-    p.add_argument("--fusion-delay", type=bounded(float, 0.0), help="s behind the newest arrival that is fused "
+                   help="drop a device's data T0..T1 s after the first message (repeatable; a device of the "
+                        "filter's, e.g. gps or gyrocompass: a wrong name lists them)")
+    p.add_argument("--fusion-delay", type=NON_NEGATIVE, help="s behind the newest arrival that is fused "
                    "(default: the stream's, navfilter.core.filter.stream.FUSION_DELAY_S)")
     p.add_argument("--out", type=output_file, help="estimate MCAP (estimate, health, foxglove.LocationFix channels)")
     p.add_argument("--csv", type=output_file, help="estimate CSV")
@@ -171,7 +170,7 @@ def cmd_simulate(args) -> int:
     ship = load_ship(args.ship)
     suite = load_sensor_suite(args.sensors)
     if args.speed is not None:
-        _check_ship_speed(ship, args.speed)
+        check_ship_speed(ship, args.speed)
     setup = scenario.TrialSetup(
         ship_name=args.ship, trial=args.trial, speed_mps=args.speed, rudder_rad=math.radians(args.rudder),
         sea_state=args.sea_state, wind=args.wind, current=args.current, heading_rad=math.radians(args.heading),
@@ -185,19 +184,6 @@ def cmd_simulate(args) -> int:
     if args.metrics and args.out:
         return cmd_trial_metrics(argparse.Namespace(trial=args.out))
     return 0
-
-
-def _check_ship_speed(ship, speed_mps: float) -> None:
-    """A speed the ship can hold on a straight course (a propeller setting exists), else a UserError."""
-    from navfilter.adapters.nmea0183.encode import KNOT_MPS
-    from navfilter.core.ship.linear import straight_line_inputs
-
-    try:
-        straight_line_inputs(ship, speed_mps)
-    except ValueError:  # no root of the surge balance within the propeller's range
-        raise UserError(f"--speed {speed_mps / KNOT_MPS:.1f} kn is outside the range of ship {ship.name}: no "
-                        f"propeller setting holds it (service speed {ship.service_speed_mps / KNOT_MPS:.1f} kn) "
-                        "— give a lower --speed") from None
 
 
 def cmd_trial_metrics(args) -> int:

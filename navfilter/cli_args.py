@@ -67,6 +67,20 @@ def parse_speed(text: str) -> float:
     return mps
 
 
+def check_ship_speed(ship, speed_mps: float) -> None:
+    """A speed the ship can hold on a straight course (a propeller setting exists), else a UserError."""
+    from navfilter.adapters.nmea0183.encode import KNOT_MPS
+    from navfilter.core.ship.linear import straight_line_inputs
+    from navfilter.errors import UserError
+
+    try:
+        straight_line_inputs(ship, speed_mps)
+    except ValueError:  # no root of the surge balance within the propeller's range
+        raise UserError(f"--speed {speed_mps / KNOT_MPS:.1f} kn is outside the range of ship {ship.name}: no "
+                        f"propeller setting holds it (service speed {ship.service_speed_mps / KNOT_MPS:.1f} kn) "
+                        "— give a lower --speed") from None
+
+
 def parse_duration(text: str) -> float:
     """'90', '90s', '1.5min', '2h' -> seconds, > 0."""
     value = text.strip().lower()
@@ -100,6 +114,10 @@ def bounded(kind=float, low: float | None = None, high: float | None = None, low
 
     parse.__name__ = kind.__name__
     return parse
+
+
+POSITIVE = bounded(float, 0.0, low_open=True)
+NON_NEGATIVE = bounded(float, 0.0)
 
 
 def vector(high_mps: float):

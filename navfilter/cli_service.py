@@ -13,8 +13,8 @@ import json
 import time
 
 from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
-from navfilter.cli_args import (add_tool_args, bounded, given, host_port, input_file, output_file, parse_duration,
-                                repo_file, stop_on_signals)
+from navfilter.cli_args import (NON_NEGATIVE, POSITIVE, add_tool_args, bounded, given, host_port, input_file,
+                                output_file, parse_duration, repo_file, stop_on_signals)
 from navfilter.service_demo import DEMO_TRIAL
 
 
@@ -26,15 +26,16 @@ def add_commands(sub) -> None:
     add_tool_args(p)
     p.add_argument("--out", type=output_file, required=True, help="MCAP to write")
     p.add_argument("--recover", type=input_file, metavar="DAMAGED", help="rewrite a damaged log as --out instead")
-    p.add_argument("--flush-every", type=bounded(float, 0.0, low_open=True), help="s between chunk flushes (crash loss bound; default: the "
+    p.add_argument("--flush-every", type=POSITIVE, help="s between chunk flushes (crash loss bound; default: the "
                    "recorder's)")
     p.add_argument("--duration", type=parse_duration, help="stop after this long (s, or with s/min/h)")
     p = sub.add_parser("play", help="publish a trial log (MCAP) or NMEA text log on zenoh as the sensors sent it")
     add_tool_args(p)
     p.add_argument("log", type=input_file, help="trial MCAP or TAG-blocked NMEA 0183 text log")
-    p.add_argument("--rate", type=bounded(float, 0.0), help="speed-up of real time (0: as fast as possible; default: the "
+    p.add_argument("--rate", type=NON_NEGATIVE, help="speed-up of real time (0: as fast as possible; default: the "
                    "player's, real time)")
-    p.add_argument("--wait", type=bounded(float, 0.0), default=5.0, help="s to wait for subscribers before the first line")
+    p.add_argument("--wait", type=NON_NEGATIVE, default=5.0,
+                   help="s to wait for subscribers before the first line")
     p = sub.add_parser("bridge", help="forward NMEA 0183 from UDP or a serial port to zenoh")
     kinds = p.add_subparsers(dest="link", required=True)
     udp = kinds.add_parser("udp", help="IEC 61162-450 style UDP datagrams")
@@ -47,10 +48,11 @@ def add_commands(sub) -> None:
         q.add_argument("--source", help="source name of untagged lines (default: the bridge's, the link's name)")
     p = sub.add_parser("demo", help="daemon + player + live table in one process; accuracy against the truth")
     p.add_argument("--trial", type=repo_file, default=DEMO_TRIAL, help="trial MCAP with a /truth channel")
-    p.add_argument("--rate", type=bounded(float, 0.0, low_open=True), default=20.0, help="speed-up of the playback")
+    p.add_argument("--rate", type=POSITIVE, default=20.0, help="speed-up of the playback")
     p = sub.add_parser("bench-service", help="daemon latency (sample -> state) and soak at 10x rate")
-    p.add_argument("--minutes", type=bounded(float, 0.0, low_open=True), help="length of the soak (default: the bench's)")
-    p.add_argument("--rate", type=bounded(float, 0.0, low_open=True), help="speed-up of the soak (nominal rate multiple; default: the bench's)")
+    p.add_argument("--minutes", type=POSITIVE, help="length of the soak (default: the bench's)")
+    p.add_argument("--rate", type=POSITIVE,
+                   help="speed-up of the soak (nominal rate multiple; default: the bench's)")
     p.add_argument("--idle", choices=(*IDLE_STRATEGIES, "both"), default="both",
                    help="the daemon's idle strategy ([daemon] idle in its TOML); both: one run each")
 

@@ -205,3 +205,21 @@ def test_the_installed_entry_points_print_one_line(files, entry, argv, code, tex
     last = assert_one_human_line(done.returncode, done.stdout, done.stderr)
     assert done.returncode == code and text in last, last
     assert not Path(files["out"]).exists()
+
+
+KNOT = 1852.0 / 3600.0  # m/s, by definition (an independent reference for the parser's units)
+
+
+@pytest.mark.parametrize("text,mps", [("10kn", 10 * KNOT), ("10kt", 10 * KNOT), ("10kts", 10 * KNOT),
+                                      ("10 knots", 10 * KNOT), ("10KN", 10 * KNOT), ("5m/s", 5.0), ("5", 5.0),
+                                      ("5 mps", 5.0)])
+def test_speeds_are_read_in_every_unit(text, mps):
+    from navfilter.cli_args import parse_speed
+
+    assert parse_speed(text) == pytest.approx(mps, rel=1e-12)
+
+
+def test_a_good_withhold_window_is_kept_as_given(capsys):
+    args = build_parser().parse_args(["replay", str(REPO / "replay" / "zeefakkel-zigzag10.mcap"),
+                                      "--withhold", "gps@120-180", "--withhold", "gyrocompass@0-5.5"])
+    assert args.withhold == ["gps@120-180", "gyrocompass@0-5.5"]
