@@ -15,6 +15,7 @@ import time
 from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
 from navfilter.cli_args import (NON_NEGATIVE, POSITIVE, add_tool_args, bounded, given, host_port, input_file,
                                 output_file, parse_duration, repo_file, stop_on_signals)
+from navfilter.errors import describe
 from navfilter.service_demo import DEMO_TRIAL
 
 
@@ -66,9 +67,10 @@ def cmd_run(args) -> int:
     log = JsonLog()
     try:
         serve(config, stop_on_signals(), log=log)
-    except Exception as err:  # zenoh cannot open (port taken, ...): say so in the structured log
-        log("error", "failed", error=repr(err))
-        return 1
+    except Exception as err:  # zenoh cannot open (port taken, ...): say so in the structured log, in words
+        message, code = describe(err, option_of=lambda _: "--config")
+        log("error", "failed", error=message, exception=type(err).__name__)
+        return code
     return 0
 
 
