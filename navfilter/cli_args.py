@@ -18,6 +18,8 @@ import socket
 import threading
 from pathlib import Path
 
+from navfilter import resources
+
 REPO = Path(__file__).resolve().parent.parent
 CLIENT_CONFIG = "config/zenoh-client.json5"
 VESSEL = "zeefakkel"  # the key prefix nav/<vessel> of the zenoh tools
@@ -209,9 +211,8 @@ def output_file(text: str) -> Path:
 
 
 def repo_path(text: str) -> Path:
-    """A path as given if it exists, else relative to the repository (defaults work from any directory)."""
-    path = Path(text)
-    return path if path.exists() or path.is_absolute() else REPO / path
+    """A path as given if it exists, else the bundled copy (defaults work from any directory and from a wheel)."""
+    return resources.given_or_bundled(text)
 
 
 def repo_file(text: str) -> Path:

@@ -57,7 +57,7 @@ def bench_service(minutes: float = 1.0, rate: float = 10.0, latency_s: float = 2
 
 def _soak_trial(duration_s: float, tmp: Path) -> Path:
     """The bundled 10-minute survey, or a simulated survey long enough (same settings as replay/README.md)."""
-    if duration_s <= 600.0:
+    if duration_s <= 600.0 and SOAK_TRIAL.is_file():
         return SOAK_TRIAL
     path = tmp / "soak.mcap"  # a child process, as the daemon: this module needs not the command line's
     subprocess.run([sys.executable, "-m", "navfilter", "simulate", "--ship", "zeefakkel", "--trial", "survey",

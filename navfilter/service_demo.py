@@ -14,10 +14,11 @@ import threading
 import time
 from pathlib import Path
 
-from navfilter.cli_args import REPO, free_port, trial_truth
+from navfilter import resources
+from navfilter.cli_args import free_port, trial_truth
 from navfilter.errors import UserError
 
-DEMO_TRIAL = REPO / "replay" / "zeefakkel-zigzag10.mcap"
+DEMO_TRIAL = resources.trial()
 SETTLE_S = 30.0  # accuracy is reported after the filter has settled
 
 

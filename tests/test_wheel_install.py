@@ -42,7 +42,7 @@ def test_a_name_is_bundled_and_a_path_is_the_users_own(tmp_path, monkeypatch):
     assert resolve_config("ships", "zeefakkel") == (REPO / "config/ships/zeefakkel.toml").resolve()
     # the bundled file, not ./config/ships/zeefakkel.toml (which has no [ship] table)
     assert load_ship("zeefakkel").length_m == load_ship(REPO / "config/ships/zeefakkel.toml").length_m
-    with pytest.raises(ValueError, match="no \\[ship\\] section"):
+    with pytest.raises(ValueError, match=r"\[ship\]: missing section"):
         load_ship("config/ships/zeefakkel.toml")  # a path: the user's file, read as given
     with pytest.raises(FileNotFoundError, match="available: .*zeefakkel"):
         load_ship("nosuchship")
@@ -201,9 +201,6 @@ def test_run_with_the_bundled_daemon_config_and_healthcheck(installed, tmp_path)
 
 
 @slow
-@pytest.mark.xfail(strict=True, reason="the demo trial default still points into a checkout (REPO / 'replay'), and "
-                                       "--version is not wired yet: remove this mark once both come from "
-                                       "navfilter.resources and the CLI")
 def test_defaults_find_the_bundled_files(installed):
     done = installed.navfilter("--version")
     assert done.returncode == 0 and installed.python("import navfilter; print(navfilter.__version__)") in done.stdout
