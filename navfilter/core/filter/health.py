@@ -1,8 +1,13 @@
-"""Per-source sensor health and typed rejection counters.
+"""Per-source sensor health and typed rejection counters; the filter's one vocabulary of rejection reasons.
 
 Status per source: ok -> suspect (``suspect_after`` consecutive rejections) -> failed
 (``failed_after``); timed_out when nothing arrived for the kind's timeout; back to ok after
 ``recover_after`` consecutive accepted measurements. Every rejection has a reason and a count.
+
+Health is counted once per measurement: a measurement fused again after a rewind (the timeline
+clears ``counting`` for it) changes no counter and no status. It says how the devices behaved as
+they arrived; the filter's own memory of a stream (its rejections in a row, for the lock-out) is part
+of the rewindable filter state instead.
 """
 
 from __future__ import annotations
@@ -33,10 +38,18 @@ class Reason(str, Enum):
     NUMERICAL = "numerical"
     LOW_QUALITY = "low_quality"
     INCOMPLETE = "incomplete"
+    # the shared stream's own (a sample or line it cannot time, decode or place)
+    CLOCK_OFFSET = "clock_offset"
+    NO_DATUM = "no_datum"
+    NO_TIME = "no_time"
+    NOT_ASCII = "not_ascii"
+    NO_JSON_DECODER = "no_json_decoder"
 
 
-_FAULTS = frozenset((Reason.GATE, Reason.NON_FINITE, Reason.OUT_OF_RANGE, Reason.NUMERICAL, Reason.LOW_QUALITY))
+FAULTS = frozenset((Reason.GATE, Reason.NON_FINITE, Reason.OUT_OF_RANGE, Reason.NUMERICAL, Reason.LOW_QUALITY))
 """Rejections that count against a stream's status (the others say nothing about the sensor)."""
+DEFAULT_TIMEOUT_S = 5.0
+"""Timeout of a kind the options do not list."""
 
 
 @dataclass
@@ -77,6 +90,7 @@ class HealthMonitor:
         self.policy, self.timeouts_s = policy, timeouts_s
         self.sources: dict[str, SourceHealth] = {}
         self.rejections = Counter()
+        self.counting = True  # False while a measurement is fused again after a rewind (module docstring)
 
     def source(self, name: str, kind: str) -> SourceHealth:
         """Health of one stream: a source's measurements of one kind (key ``<source>:<kind>``)."""
@@ -93,6 +107,8 @@ class HealthMonitor:
         return h
 
     def accepted(self, h: SourceHealth, t_s: float, nis: float | None = None, dof: int = 0) -> None:
+        if not self.counting:
+            return
         h.accepted += 1
         h.last_accepted_s = t_s
         h.consecutive_rejections = 0
@@ -107,11 +123,13 @@ class HealthMonitor:
             h.status = Status.SUSPECT
 
     def rejected(self, h: SourceHealth | None, reason: Reason) -> None:
+        if not self.counting:
+            return
         self.rejections[reason.value] += 1
         if h is None:
             return
         h.rejections[reason.value] += 1
-        if reason in _FAULTS:
+        if reason in FAULTS:
             h.consecutive_rejections += 1
             h.accepted_run = 0
             if h.consecutive_rejections >= self.policy.failed_after:
@@ -119,9 +137,16 @@ class HealthMonitor:
             elif h.consecutive_rejections >= self.policy.suspect_after:
                 h.status = Status.SUSPECT
 
+    def restart_run(self, h: SourceHealth) -> None:
+        """The filter re-opened the states the stream measures (lock-out recovery): its run starts again."""
+        if self.counting:
+            h.consecutive_rejections = 0
+
     def check_timeouts(self, t_s: float) -> None:
+        if not self.counting:
+            return
         for h in self.sources.values():
-            timeout = self.timeouts_s.get(h.kind, 5.0)
+            timeout = self.timeouts_s.get(h.kind, DEFAULT_TIMEOUT_S)
             if t_s - h.last_received_s > timeout:
                 h.status = Status.TIMED_OUT
                 h.accepted_run = 0
@@ -129,4 +154,4 @@ class HealthMonitor:
     def available(self, kind: str, t_s: float, primary: str | None) -> bool:
         """A primary source of this kind delivered an accepted measurement within its timeout."""
         h = self.sources.get(f"{primary}:{kind}") if primary else None
-        return h is not None and t_s - h.last_accepted_s <= self.timeouts_s.get(kind, 5.0)
+        return h is not None and t_s - h.last_accepted_s <= self.timeouts_s.get(kind, DEFAULT_TIMEOUT_S)

@@ -1,18 +1,28 @@
-"""The filter's state index and held inputs: defined once, here.
+"""The filter's state: its index, its held inputs and the one value object a rewind restores.
 
 ``S`` numbers the state vector x (model.py's docstring says what each state is). Its first six
 entries are the ship model's own states in ``inoue.ShipState`` order (north, east, heading, u, v, r):
 the process model copies the ship Jacobian's 6x6 block straight into the filter's, so that order is
 asserted here, not assumed.
+
+:class:`FilterState` holds everything the filter's future depends on, beside x and P: whoever adds
+state adds a field there, and ``copy()`` (the snapshots) takes it along. What stays outside is what
+a rewind must not undo: health counters (counted once, as the measurements came), the duplicate and
+source-selection memory of the intake, the output grid already published, and the working datum
+(a datum move re-expresses the snapshots in the new plane instead, timeline.py).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+
+import numpy as np
 
 from navfilter.core.ship.inoue import ShipState
 from navfilter.core.ship.params import ShipParams
+
+from .vru_filter import VruFilter
 
 
 class S:
@@ -82,3 +92,41 @@ class Inputs:
         if ship.propulsion.model == "I":
             return fresh and self.rudder_rad is not None and self.rps is not None
         return fresh and self.rudder_rad is not None and self.pitch_ratio is not None and self.torque_nm is not None
+
+
+P_FLOOR = np.full(N_STATES, 1e-12)
+"""Bounds of P's diagonal (ekf.bound_covariance) after every update and covariance step: a variance never
+collapses to zero, nor grows past what the state can physically be (heading: pi; speeds: 10 m/s; current:
+5 m/s; the wave yaw: 20 deg)."""
+P_CEILING = np.full(N_STATES, 1e12)
+P_CEILING[[S.HEADING]] = math.pi**2
+P_CEILING[[S.U, S.V]] = 100.0
+P_CEILING[[S.CURRENT_N, S.CURRENT_E]] = 25.0
+P_CEILING[[S.WAVE_YAW, S.WAVE_YAW_RATE]] = math.radians(20.0) ** 2
+
+
+@dataclass
+class FilterState:
+    """Everything the filter's future depends on (module docstring); ``copy()`` copies it whole."""
+
+    x: np.ndarray
+    p: np.ndarray
+    vru: VruFilter  # the VRU's tilt-error lag, corrected attitude and heel low-pass
+    t_s: float | None = None  # fused time (None until initialised)
+    inputs: Inputs = field(default_factory=Inputs)  # held control inputs, heel, wave-yaw scale, wind input
+    pending_inputs: list = field(default_factory=list)  # held-input measurements due at the next step boundary
+    next_output_s: float = math.inf  # the next output-grid time (a step boundary and a snapshot)
+    cov_dt: float = 0.0  # covariance interval not yet propagated ...
+    cov_model_based: bool = False  # ... and the model it was accumulated under
+    model_based: bool = False  # the ship model (not the kinematic one) drives the prediction
+    noise_scale: dict = field(default_factory=dict)  # (source, kind) -> adapted unmodelled-motion variance scale
+    rejections_in_row: dict = field(default_factory=dict)  # (source, kind) -> faults in a row (the lock-out)
+    gga_sources: set = field(default_factory=set)  # sources whose fixes come as GGA (their RMC repeats them)
+    last_fix_s: float = -math.inf  # time of the last accepted GPS fix
+    t_initialised: float = math.inf  # the alignment runs from here
+
+    def copy(self) -> FilterState:
+        return FilterState(self.x.copy(), self.p.copy(), self.vru.copy(), self.t_s, replace(self.inputs),
+                           list(self.pending_inputs), self.next_output_s, self.cov_dt, self.cov_model_based,
+                           self.model_based, dict(self.noise_scale), dict(self.rejections_in_row),
+                           set(self.gga_sources), self.last_fix_s, self.t_initialised)

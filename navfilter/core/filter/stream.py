@@ -32,7 +32,8 @@ from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from navfilter.core.filter.navigator import Navigator, Output
+from navfilter.core.filter.navigator import Navigator
+from navfilter.core.filter.outputs import Output
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind, Measurement
 

@@ -12,7 +12,7 @@ roll rate for the lever arms is the difference quotient of the corrected roll.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from navfilter.core.sensors.common import first_order_lag
 from navfilter.core.sensors.vru import VruParams, tilt_error_target
@@ -32,11 +32,18 @@ class VruEstimate:
 
 
 class VruFilter:
-    def __init__(self, params: VruParams | None, heel_lowpass_s: float = 20.0):
+    def __init__(self, params: VruParams | None, heel_lowpass_s: float):
         self.params = params or VruParams()
         self.heel_lowpass_s = heel_lowpass_s
         self.estimate = VruEstimate()
         self._t_error = None
+
+    def copy(self) -> VruFilter:
+        """An independent copy (the filter state's snapshots hold one: its low-pass and lag states are state)."""
+        twin = VruFilter.__new__(VruFilter)
+        twin.params, twin.heel_lowpass_s, twin._t_error = self.params, self.heel_lowpass_s, self._t_error
+        twin.estimate = replace(self.estimate)
+        return twin
 
     def propagate_error(self, t_s: float, accel_x_mps2: float, accel_y_mps2: float) -> None:
         """Advance the predicted tilt error with the model's accelerations (called at the filter's steps)."""

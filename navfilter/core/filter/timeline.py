@@ -1,0 +1,172 @@
+"""The filter's timeline: the measurement queue, the state history and rewind, the output grid, the working datum.
+
+Every measurement is fused at its own measurement time: pushed measurements wait in a queue (a heap on
+(time, arrival sequence)) until the caller's horizon passes them. Between them the state is predicted in
+sub-steps whose boundaries include every output-grid time; at each grid time the estimate is published
+(once: a grid time passed again after a rewind is not published again), the working datum is moved if the
+ship left it, and a snapshot of the whole filter state is kept for ``history_s``.
+
+A measurement older than the fused time but inside the history rewinds: the filter state is restored from
+the snapshot before it and the measurements fused since are queued again, so the result is the one of an
+in-order run. Health is counted once per measurement: ``next_measurement`` clears the monitor's
+``counting`` for a measurement fused again. Timeouts of the devices are checked as an explicit step at
+each grid time, before the estimate is built.
+
+Frames: the state's position is north/east in the tangent plane of a working datum; its heading, velocities,
+current and GPS error are about the local north, as the devices measure them. Away from the datum the
+plane's north turns from the local one by the meridian convergence (about s tan(lat) / R at a distance s) and
+the plane leaves the earth (s^2 / 2R), so a ship on passage would see its GPS track bend away from its own
+velocity (east along 60 N at 10 m/s: 7.5 m off in latitude after 24 km, 23.5 m after 66 km). The working datum
+therefore follows the ship: beyond ``recentre_m`` from it (10 km: wider than every simulated trial, so the
+simulator's flat world never sees it) it moves to the estimate, the positions of the state and of the
+history are re-expressed exactly (so a rewind across the move needs no datum of its own), and the
+gyrocompass models take the new latitude. Published north_m / east_m stay about the first datum.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from typing import Callable
+
+from navfilter.core.geodesy import Datum
+from navfilter.core.measurement import Measurement
+
+from .health import HealthMonitor, Reason
+from .model import ProcessModel
+from .options import FilterOptions
+from .outputs import EstimateBuilder, Output
+from .propagation import Propagator
+from .state import FilterState, S
+from .updates import MeasurementModels
+from .wind_switch import WindSwitch
+
+GRID_SNAP_S = 1e-6
+"""A time this close to a grid time is on it: the quotient of a UNIX time and the period is only good to ~1e-5."""
+
+
+class Timeline:
+    def __init__(self, state: FilterState, datum: Datum, options: FilterOptions, health: HealthMonitor,
+                 propagator: Propagator, wind: WindSwitch, estimates: EstimateBuilder, process: ProcessModel,
+                 measurements: MeasurementModels, on_state: Callable[[Output], None] | None):
+        self.state, self.datum, self.options, self.health = state, datum, options, health
+        self.propagator, self.wind, self.estimates = propagator, wind, estimates
+        self.process, self.measurements, self.on_state = process, measurements, on_state
+        self.queue: list[tuple[float, int, Measurement]] = []
+        self._seq = 0
+        self._history: list[FilterState] = []
+        self._processed: list[tuple[float, int, Measurement]] = []
+        self._counted: set[int] = set()  # sequence numbers processed once (their health is counted)
+        self._emitted_until = -math.inf
+
+    # ----------------------------------------------------------------------------- queue and history
+    def place(self, m: Measurement) -> Reason | None:
+        """Queue ``m``, rewinding first if it is older than the fused time; LATE if it is older than the history."""
+        t_s = self.state.t_s
+        if t_s is not None and m.t_meas_s < t_s:
+            if not self._history or m.t_meas_s < self._history[0].t_s:
+                return Reason.LATE
+            self._rewind(m.t_meas_s)
+        self._seq += 1
+        heapq.heappush(self.queue, (m.t_meas_s, self._seq, m))
+        return None
+
+    def next_measurement(self) -> Measurement:
+        """Pop the earliest queued measurement; health counts what it does only on its first pass."""
+        item = heapq.heappop(self.queue)
+        self._processed.append(item)
+        seq = item[1]
+        first = seq not in self._counted
+        if first:
+            self._counted.add(seq)
+        self.health.counting = first
+        return item[2]
+
+    def _rewind(self, t_s: float) -> None:
+        history = self._history
+        while len(history) > 1 and history[-1].t_s > t_s:
+            history.pop()
+        snap = history[-1]
+        self.state = snap.copy()
+        # a snapshot at grid time T is taken before the measurements at T (or within the grid snap) are fused, so
+        # those are fused again too
+        since = snap.t_s - GRID_SNAP_S
+        again = [item for item in self._processed if item[0] >= since]
+        self._processed = [item for item in self._processed if item[0] < since]
+        for item in again:
+            heapq.heappush(self.queue, item)
+
+    def snapshot(self) -> None:
+        st = self.state
+        self._history.append(st.copy())
+        cutoff = st.t_s - self.options.history_s
+        while len(self._history) > 2 and self._history[1].t_s < cutoff:
+            self._history.pop(0)
+        while self._processed and self._processed[0][0] < self._history[0].t_s:
+            self._counted.discard(self._processed.pop(0)[1])
+
+    # ----------------------------------------------------------------------------- prediction and output grid
+    def predict_to_grid(self, t_horizon_s: float, outputs: list[Output]) -> None:
+        """Predict to the last grid time at or before the horizon (only grid times need a state)."""
+        if self.state.t_s is None:
+            return
+        period = self.options.output_period_s
+        k = round(t_horizon_s / period)
+        if k * period > t_horizon_s + GRID_SNAP_S:
+            k -= 1
+        grid = k * period
+        if grid > self.state.t_s:
+            self.predict_to(grid, outputs)
+
+    def predict_to(self, t_s: float, outputs: list[Output]) -> None:
+        """Propagate the mean in sub-steps (grid times are step boundaries; held inputs change only there)
+        and accumulate the covariance interval, propagated before updates and at least every max_cov_step_s."""
+        opts, st, propagator = self.options, self.state, self.propagator
+        period = opts.output_period_s
+        nearest = round(t_s / period) * period
+        if abs(nearest - t_s) < GRID_SNAP_S:
+            t_s = nearest  # a measurement on the grid (float rounding of UNIX times): no extra sub-step
+        max_age_s = opts.wind.max_age_s
+        while st.t_s < t_s:
+            propagator.apply_pending_inputs(st)
+            if st.inputs.wind_active and st.t_s - st.inputs.t_wind_s > max_age_s:
+                self.wind.lost(st, outputs)
+            target = min(t_s, st.next_output_s, st.t_s + opts.max_substep_s)
+            propagator.choose_model(st)
+            if target > st.t_s:
+                propagator.step(st, target)
+            st.t_s = target
+            if st.cov_dt >= opts.max_cov_step_s:
+                propagator.flush_covariance(st)
+            if st.t_s >= st.next_output_s:
+                self._at_grid_time(st, outputs)
+                st.next_output_s = (round(st.next_output_s / period) + 1) * period
+
+    def _at_grid_time(self, st: FilterState, outputs: list[Output]) -> None:
+        if st.t_s > self._emitted_until:  # published before the snapshot is copied (latency)
+            self.health.check_timeouts(st.t_s)
+            estimate = self.estimates.estimate(st, self.datum)
+            outputs.append(estimate)
+            self._emitted_until = st.t_s
+            if self.on_state is not None:
+                self.on_state(estimate)
+        if math.hypot(st.x[S.NORTH], st.x[S.EAST]) > self.options.recentre_m:
+            self._recentre(outputs)
+        self.snapshot()
+
+    def _recentre(self, outputs: list[Output]) -> None:
+        """Move the working datum to the estimate (module docstring): north/east of the state and of every
+        snapshot go through latitude and longitude to the new tangent plane; the other states are about the
+        local north already. The position covariance is kept (the planes differ by the convergence over
+        recentre_m, 0.1 deg at 10 km and 52 N: below the heading's own accuracy)."""
+        st, old = self.state, self.datum
+        distance = float(math.hypot(st.x[S.NORTH], st.x[S.EAST]))
+        lat, lon, _ = old.to_geodetic(float(st.x[S.NORTH]), float(st.x[S.EAST]), 0.0)
+        new = Datum(lat, lon)
+        for x in [st.x] + [snap.x for snap in self._history]:
+            north, east, _ = new.to_ned(*old.to_geodetic(float(x[S.NORTH]), float(x[S.EAST]), 0.0))
+            x[S.NORTH], x[S.EAST] = float(north), float(east)
+        self.datum = self.measurements.datum = new
+        self.process.lat_rad = lat
+        outputs.append(Output("event", st.t_s, {"event": "datum_moved", "lat_rad": lat, "lon_rad": lon,
+                                                "distance_m": distance}))
