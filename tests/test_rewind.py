@@ -52,6 +52,10 @@ def run(ships, datum, items, late=()):
     return nav
 
 
+def health_counts(nav):
+    return {key: (h.received, h.accepted, dict(h.rejections)) for key, h in nav.health.sources.items()}
+
+
 @pytest.mark.parametrize("kind", list(Kind), ids=lambda k: k.value)
 def test_a_late_measurement_gives_the_state_of_the_in_order_run(ships, trial, kind):
     items, datum = trial
@@ -74,3 +78,86 @@ def test_a_late_measurement_gives_the_state_of_the_in_order_run(ships, trial, ki
     np.testing.assert_allclose(late.p, in_order.p, rtol=0.0, atol=1e-12)
     assert late.t_s == in_order.t_s
     assert late.inputs == in_order.inputs  # held inputs, heel low-pass, wave-yaw scale, wind input
+    # health counted once: the measurements fused again after the rewind are not counted twice
+    assert health_counts(late) == health_counts(in_order)
+
+
+def test_two_late_measurements_of_one_time_rewind_twice_to_the_same_state(ships, trial):
+    """The second rewind lands on a snapshot taken after the first one re-fused the measurements of its time:
+    it must fuse again only what came after that snapshot (no measurement twice)."""
+    items, datum = trial
+    t0 = items[0].t_meas_s
+    first = next(m for m in items if m.kind is Kind.RATE_OF_TURN and m.t_meas_s - t0 >= HELD_AT_S)
+    held = [m for m in items if m.source == first.source and m.t_meas_s == first.t_meas_s
+            and m.kind in (Kind.HEADING, Kind.RATE_OF_TURN)]
+    assert len(held) == 2
+    rest = [m for m in items if all(m is not h for h in held)]
+    at = max(j for j, m in enumerate(rest) if m.t_meas_s <= first.t_meas_s)
+    in_order = run(ships, datum, rest[:at + 1] + held + rest[at + 1:])
+    arrives = next(j for j, m in enumerate(rest) if m.t_arrival_s >= first.t_arrival_s + LATE_BY_S)
+    late = Navigator(ships["zeefakkel"], load_sensor_suite("full"), datum)
+    for i, m in enumerate(rest):
+        late.push(m)
+        late.advance(m.t_arrival_s - FUSION_DELAY_S)
+        if i == arrives:
+            for h in held:  # one at a time, the horizon moved between them
+                late.push(h)
+                late.advance(m.t_arrival_s - FUSION_DELAY_S)
+    late.flush()
+    np.testing.assert_allclose(late.x, in_order.x, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(late.p, in_order.p, rtol=0.0, atol=1e-12)
+    assert late.inputs == in_order.inputs
+
+
+def test_a_copy_of_the_filter_state_is_whole_and_independent():
+    """Every field survives copy() (a field added without it would come back at its default) and no mutable
+    part is shared with the original."""
+    import dataclasses
+    import math
+
+    from navfilter.core.filter.state import N_STATES, FilterState, Inputs
+    from navfilter.core.filter.vru_filter import VruFilter
+
+    vru = VruFilter(None, 20.0)
+    vru.update(1.0, 0.1, 0.02, 0.3)
+    vru.propagate_error(1.0, 0.2, -0.1)
+    st = FilterState(np.arange(N_STATES, dtype=float), np.eye(N_STATES) * 2.0, vru)
+    values = {"t_s": 5.0, "inputs": Inputs(rudder_rad=0.1, wind_active=True), "pending_inputs": ["rudder"],
+              "next_output_s": 5.1, "cov_dt": 0.3, "cov_model_based": True, "model_based": True,
+              "noise_scale": {("GP01", "position"): 2.0}, "rejections_in_row": {("HE01", "heading"): 3},
+              "gga_sources": {"GP01"}, "last_fix_s": 4.0, "t_initialised": 1.0}
+    assert set(values) | {"x", "p", "vru"} == {f.name for f in dataclasses.fields(FilterState)}
+    for name, value in values.items():
+        setattr(st, name, value)
+    twin = st.copy()
+    for f in dataclasses.fields(FilterState):
+        if f.name not in ("x", "p", "vru"):
+            assert getattr(twin, f.name) == getattr(st, f.name), f.name
+    assert np.array_equal(twin.x, st.x) and np.array_equal(twin.p, st.p)
+    assert twin.vru.estimate == st.vru.estimate and twin.vru._t_error == st.vru._t_error
+    st.x[0] = st.p[0, 0] = math.nan
+    st.inputs.rudder_rad = 0.5
+    st.pending_inputs.append("shaft")
+    st.noise_scale[("GP01", "position")] = 3.0
+    st.rejections_in_row.clear()
+    st.gga_sources.add("GP02")
+    st.vru.update(1.1, 0.2, 0.0, None)
+    assert twin.x[0] == 0.0 and twin.p[0, 0] == 2.0 and twin.inputs.rudder_rad == 0.1
+    assert twin.pending_inputs == ["rudder"] and twin.noise_scale == {("GP01", "position"): 2.0}
+    assert twin.rejections_in_row == {("HE01", "heading"): 3} and twin.gga_sources == {"GP01"}
+    assert twin.vru.estimate.t_s == 1.0
+
+
+def test_building_an_estimate_changes_no_health(ships, trial):
+    """Device timeouts are a step of the timeline at each grid time, not a side effect of the estimate."""
+    items, datum = trial
+    nav = run(ships, datum, items)
+    before = {key: h.as_dict(nav.t_s) for key, h in nav.health.sources.items()}
+    assert before["HE01:heading"]["status"] == "ok"
+    later = nav.state.copy()
+    later.t_s += 5.0  # every device silent for longer than its timeout
+    estimate = nav.timeline.estimates.estimate(later, nav.datum)
+    assert estimate.values["mode"] == "model_only"
+    assert {key: h.as_dict(nav.t_s) for key, h in nav.health.sources.items()} == before
+    nav.advance(nav.t_s + 5.0)
+    assert nav.health.sources["HE01:heading"].status.value == "timed_out"

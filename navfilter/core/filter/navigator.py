@@ -119,14 +119,7 @@ class Navigator:
     def advance(self, t_horizon_s: float) -> list[Output]:
         """Fuse every queued measurement measured at or before the horizon; return the new outputs."""
         outputs: list[Output] = []
-        timeline = self.timeline
-        queue = timeline.queue
-        try:
-            while queue and queue[0][0] <= t_horizon_s:
-                self._process(timeline.next_measurement(), outputs)
-        finally:
-            self.health.counting = True
-        timeline.predict_to_grid(t_horizon_s, outputs)
+        self.timeline.process_until(t_horizon_s, self._process, outputs)
         return outputs
 
     def flush(self) -> list[Output]:
@@ -161,7 +154,7 @@ class Navigator:
                 return
             self._fusion.rejected(st, m, health, Reason.BEFORE_INIT)
             if self._initialiser.offer(st, m, self.timeline.datum, outputs):
-                self.timeline.snapshot()
+                self.timeline.started(m)
         elif kind is Kind.WIND and self._anemometer and not m.values.get("true_wind"):
             self._wind.reading(st, m, health, outputs)
         else:

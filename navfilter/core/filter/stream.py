@@ -32,6 +32,7 @@ from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
+from navfilter.core.filter.health import Reason
 from navfilter.core.filter.navigator import Navigator
 from navfilter.core.filter.outputs import Output
 from navfilter.core.geodesy import Datum
@@ -47,9 +48,12 @@ this late is still fused in order (no rewind). Its one home; the CLI, the daemon
 
 
 class Rejected(ValueError):
-    """A sample or line that cannot be used; ``reason`` is a short snake_case label that is counted."""
+    """A sample or line that cannot be used; ``reason`` is a short snake_case label that is counted: the stream's
+    own are health.Reason members (the filter's one vocabulary), a decoder may give its own (a str or an enum of
+    str values; the value is what is counted)."""
 
-    def __init__(self, reason: str, detail: str = ""):
+    def __init__(self, reason: Reason | str, detail: str = ""):
+        reason = getattr(reason, "value", reason)
         super().__init__(f"{reason}: {detail}" if detail else reason)
         self.reason, self.detail = reason, detail
 
@@ -147,7 +151,7 @@ class LiveStream:
             try:
                 payload = payload.decode("ascii")
             except UnicodeDecodeError:
-                self._reject(Rejected("not_ascii", "NMEA 0183 payload is not ASCII text"), fed)
+                self._reject(Rejected(Reason.NOT_ASCII, "NMEA 0183 payload is not ASCII text"), fed)
                 return fed
         lines = _LINE_BREAK.split(payload) if "\r" in payload or "\n" in payload else (payload,)  # mostly one line
         for line in lines:
@@ -188,7 +192,7 @@ class LiveStream:
     def _json(self, payload: bytes | str, source: str, t_arrival_s: float | None, fed: Fed) -> None:
         self.counts.json_messages += 1
         if self._decode_json is None:
-            self._reject(Rejected("no_json_decoder", "JSON samples are not decoded by this stream"), fed)
+            self._reject(Rejected(Reason.NO_JSON_DECODER, "JSON samples are not decoded by this stream"), fed)
             return
         try:
             m = self._decode_json(payload, source, math.nan)
@@ -221,14 +225,14 @@ class LiveStream:
         """Measurement time of a line or message (module docstring), checked against the clock."""
         t_meas_s = t_own_s if t_own_s is not None else (t_arrival_s if t_arrival_s is not None else self._t_last_s)
         if t_meas_s is None:
-            raise Rejected("no_time", "no TAG time, no arrival time and no line before")
+            raise Rejected(Reason.NO_TIME, "no TAG time, no arrival time and no line before")
         if self._max_offset_s is not None:
             off = self._off_clock(t_meas_s, t_arrival_s)
             if t_arrival_s is None:
                 self._jumps_in_row = self._jumps_in_row + 1 if off else 0
                 off = off and self._jumps_in_row < self._jump_after
             if off:
-                raise Rejected("clock_offset", f"time {t_meas_s:.3f} s is more than {self._max_offset_s} s "
+                raise Rejected(Reason.CLOCK_OFFSET, f"time {t_meas_s:.3f} s is more than {self._max_offset_s} s "
                                                f"from the stream's clock")
         self._t_last_s = t_meas_s
         if self._t_first_s is None:
@@ -246,7 +250,7 @@ class LiveStream:
             self._pending.append(m)
             if self._max_pending is not None and len(self._pending) > self._max_pending:
                 self._pending.pop(0)
-                self._reject(Rejected("no_datum", "held back too long before the first position"), fed)
+                self._reject(Rejected(Reason.NO_DATUM, "held back too long before the first position"), fed)
             if m.kind is not Kind.POSITION:
                 return
             self.navigator = self._make_navigator(Datum(m.values["lat_rad"], m.values["lon_rad"]))

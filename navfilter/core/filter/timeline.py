@@ -7,8 +7,10 @@ sub-steps whose boundaries include every output-grid time; at each grid time the
 ship left it, and a snapshot of the whole filter state is kept for ``history_s``.
 
 A measurement older than the fused time but inside the history rewinds: the filter state is restored from
-the snapshot before it and the measurements fused since are queued again, so the result is the one of an
-in-order run. Health is counted once per measurement: ``next_measurement`` clears the monitor's
+the last snapshot at or before its time and the measurements processed after that snapshot was taken are
+queued again, so the result is the one of an in-order run. A measurement older than one already processed
+rewinds too (attitude, held inputs and wind are processed without a prediction to their time, so the fused
+time can trail them). Health is counted once per measurement: ``process_until`` clears the monitor's
 ``counting`` for a measurement fused again. Timeouts of the devices are checked as an explicit step at
 each grid time, before the estimate is built.
 
@@ -54,56 +56,88 @@ class Timeline:
         self.process, self.measurements, self.on_state = process, measurements, on_state
         self.queue: list[tuple[float, int, Measurement]] = []
         self._seq = 0
-        self._history: list[FilterState] = []
-        self._processed: list[tuple[float, int, Measurement]] = []
+        self._history: list[tuple[FilterState, int, float]] = []  # (snapshot, its mark, its t_done: see snapshot)
+        self._processed: list[tuple[float, int, Measurement]] = []  # in processing order, since the oldest snapshot
+        self._dropped = 0  # processed measurements no longer in _processed (before every snapshot)
+        self._t_done = -math.inf  # the latest measurement time processed
+        self._in_flight = 0  # 1 while a measurement is processed (it is in _processed already)
         self._counted: set[int] = set()  # sequence numbers processed once (their health is counted)
         self._emitted_until = -math.inf
 
     # ----------------------------------------------------------------------------- queue and history
     def place(self, m: Measurement) -> Reason | None:
-        """Queue ``m``, rewinding first if it is older than the fused time; LATE if it is older than the history."""
-        t_s = self.state.t_s
-        if t_s is not None and m.t_meas_s < t_s:
-            if not self._history or m.t_meas_s < self._history[0].t_s:
+        """Queue ``m``. Older than the fused time or than a measurement already processed, it rewinds first (to
+        the last snapshot at or before it that holds nothing later); LATE if no snapshot qualifies."""
+        t_s, t = self.state.t_s, m.t_meas_s
+        if t_s is not None and (t < t_s or t < self._t_done):
+            history = self._history
+            if not history or t < history[0][0].t_s or t < history[0][2]:
                 return Reason.LATE
-            self._rewind(m.t_meas_s)
+            self._rewind(t)
         self._seq += 1
-        heapq.heappush(self.queue, (m.t_meas_s, self._seq, m))
+        heapq.heappush(self.queue, (t, self._seq, m))
         return None
 
-    def next_measurement(self) -> Measurement:
-        """Pop the earliest queued measurement; health counts what it does only on its first pass."""
-        item = heapq.heappop(self.queue)
-        self._processed.append(item)
-        seq = item[1]
-        first = seq not in self._counted
-        if first:
-            self._counted.add(seq)
-        self.health.counting = first
-        return item[2]
+    def process_until(self, t_horizon_s: float, process: Callable[[Measurement, list], None],
+                      outputs: list[Output]) -> None:
+        """``process`` every queued measurement measured at or before the horizon, in time order, then predict
+        to the horizon's grid time. Health counts a measurement only on its first pass."""
+        queue, processed, counted, health = self.queue, self._processed, self._counted, self.health
+        try:
+            while queue and queue[0][0] <= t_horizon_s:
+                item = heapq.heappop(queue)
+                seq = item[1]
+                first = seq not in counted
+                if first:
+                    counted.add(seq)
+                health.counting = first
+                processed.append(item)
+                self._in_flight = 1
+                process(item[2], outputs)
+                self._in_flight = 0
+                if item[0] > self._t_done:
+                    self._t_done = item[0]
+        finally:
+            health.counting = True
+            self._in_flight = 0
+        self.predict_to_grid(t_horizon_s, outputs)
 
     def _rewind(self, t_s: float) -> None:
+        """Restore the last snapshot at or before ``t_s`` holding no later measurement, and queue again what was
+        processed after it was taken."""
         history = self._history
-        while len(history) > 1 and history[-1].t_s > t_s:
+        while len(history) > 1 and (history[-1][0].t_s > t_s or history[-1][2] > t_s):
             history.pop()
-        snap = history[-1]
+        snap, mark, self._t_done = history[-1]
         self.state = snap.copy()
-        # a snapshot at grid time T is taken before the measurements at T (or within the grid snap) are fused, so
-        # those are fused again too
-        since = snap.t_s - GRID_SNAP_S
-        again = [item for item in self._processed if item[0] >= since]
-        self._processed = [item for item in self._processed if item[0] < since]
-        for item in again:
+        k = mark - self._dropped
+        for item in self._processed[k:]:
             heapq.heappush(self.queue, item)
+        del self._processed[k:]
+
+    def started(self, m: Measurement) -> None:
+        """The filter was initialised by ``m`` (being processed): the first snapshot holds it and all before it.
+        The timeline starts at its time: what came before the start (candidates, held inputs, attitude) is the
+        prelude of the first state, not measurements to fuse again in time order."""
+        self._in_flight = 0
+        self._t_done = m.t_meas_s
+        self.snapshot()
 
     def snapshot(self) -> None:
-        st = self.state
-        self._history.append(st.copy())
+        """Keep a copy of the filter state with its mark (the number of measurements processed before it) and
+        the latest time among those: a rewind to it fuses again exactly those processed after it. A snapshot taken
+        while a measurement is processed (its prediction passed a grid time) is taken before that measurement."""
+        st, history, processed = self.state, self._history, self._processed
+        history.append((st.copy(), self._dropped + len(processed) - self._in_flight, self._t_done))
         cutoff = st.t_s - self.options.history_s
-        while len(self._history) > 2 and self._history[1].t_s < cutoff:
-            self._history.pop(0)
-        while self._processed and self._processed[0][0] < self._history[0].t_s:
-            self._counted.discard(self._processed.pop(0)[1])
+        while len(history) > 2 and history[1][0].t_s < cutoff:
+            history.pop(0)
+        drop = history[0][1] - self._dropped
+        if drop > 0:
+            for item in processed[:drop]:
+                self._counted.discard(item[1])
+            del processed[:drop]
+            self._dropped += drop
 
     # ----------------------------------------------------------------------------- prediction and output grid
     def predict_to_grid(self, t_horizon_s: float, outputs: list[Output]) -> None:
@@ -140,9 +174,10 @@ class Timeline:
                 propagator.flush_covariance(st)
             if st.t_s >= st.next_output_s:
                 self._at_grid_time(st, outputs)
-                st.next_output_s = (round(st.next_output_s / period) + 1) * period
 
     def _at_grid_time(self, st: FilterState, outputs: list[Output]) -> None:
+        """Publish the estimate (the first time this grid time is reached), move the datum if the ship left it,
+        and keep a snapshot (the grid's next time already set: a rewind to it resumes where the run left it)."""
         if st.t_s > self._emitted_until:  # published before the snapshot is copied (latency)
             self.health.check_timeouts(st.t_s)
             estimate = self.estimates.estimate(st, self.datum)
@@ -152,6 +187,8 @@ class Timeline:
                 self.on_state(estimate)
         if math.hypot(st.x[S.NORTH], st.x[S.EAST]) > self.options.recentre_m:
             self._recentre(outputs)
+        period = self.options.output_period_s
+        st.next_output_s = (round(st.next_output_s / period) + 1) * period
         self.snapshot()
 
     def _recentre(self, outputs: list[Output]) -> None:
@@ -163,7 +200,7 @@ class Timeline:
         distance = float(math.hypot(st.x[S.NORTH], st.x[S.EAST]))
         lat, lon, _ = old.to_geodetic(float(st.x[S.NORTH]), float(st.x[S.EAST]), 0.0)
         new = Datum(lat, lon)
-        for x in [st.x] + [snap.x for snap in self._history]:
+        for x in [st.x] + [snap.x for snap, _, _ in self._history]:
             north, east, _ = new.to_ned(*old.to_geodetic(float(x[S.NORTH]), float(x[S.EAST]), 0.0))
             x[S.NORTH], x[S.EAST] = float(north), float(east)
         self.datum = self.measurements.datum = new
