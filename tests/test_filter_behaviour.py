@@ -220,6 +220,47 @@ def test_late_measurement_inside_the_window_rewinds(ships):
     assert late.health.rejections["late"] == 0
 
 
+def test_late_measurement_with_vru_data_restores_the_heel_low_pass_too(ships):
+    """The same with a 5 Hz gyrocompass and a 5 Hz VRU rolling 3 deg at 8 s: the rewind fuses its ATTITUDE
+    messages again, and the VRU filter's low-pass and lag are part of the restored state (they were not: the
+    heel low-pass was reset by the repeated messages, and the position moved with it)."""
+    datum = Datum(math.radians(52.0), math.radians(4.0))
+    suite = load_sensor_suite("full")
+    t = 1_750_000_000.0
+
+    def stream():
+        out = []
+        for k in range(150):
+            tk = t + k * 0.2
+            if k % 5 == 0:
+                out.append(Measurement(Kind.POSITION, "GP01", tk, tk, {"lat_rad": datum.lat_rad + k * 2e-8,
+                                                                         "lon_rad": datum.lon_rad, "quality": 1}))
+            out.append(Measurement(Kind.HEADING, "HE01", tk, tk, {"heading_rad": 0.01}))
+            roll = 0.02 + math.radians(3.0) * math.sin(2 * math.pi * k * 0.2 / 8.0)
+            out.append(Measurement(Kind.ATTITUDE, "VR01", tk, tk, {"roll_rad": roll, "pitch_rad": 0.0}))
+        return out
+
+    def run(items, held=None):
+        nav = Navigator(ships["zeefakkel"], suite, datum)
+        for m in items:
+            nav.push(m)
+            nav.advance(m.t_meas_s)
+            if held is not None and m.t_meas_s == held.t_meas_s + 3.0 and m.kind is Kind.ATTITUDE:
+                nav.push(held)
+        nav.advance(t + 30)
+        return nav
+
+    items = stream()
+    i = next(i for i, m in enumerate(items) if m.kind is Kind.HEADING and m.t_meas_s >= t + 20)
+    held = items.pop(i)  # the heading at t + 20 s arrives 3 s late
+    in_time, late = run(stream()), run(items, held)
+    assert in_time.inputs.roll_lf_rad > 0.015  # the heel low-pass has settled on the mean heel
+    assert late.inputs.roll_lf_rad == pytest.approx(in_time.inputs.roll_lf_rad, abs=1e-12)
+    np.testing.assert_allclose(late.x, in_time.x, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(late.p, in_time.p, rtol=0.0, atol=1e-12)
+    assert late.health.rejections["late"] == 0
+
+
 def voyage_east(lat_rad: float, speed_mps: float, duration_s: float, log: bool, gps_delay_s: float = 0.0, seed=1):
     """A real-world passage due east along a parallel (a rhumb line: heading 090 and latitude constant, the
     longitude from the prime-vertical radius), with consistent white-noise devices: heading and ROT at 5 Hz;

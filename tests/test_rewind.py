@@ -161,3 +161,49 @@ def test_building_an_estimate_changes_no_health(ships, trial):
     assert {key: h.as_dict(nav.t_s) for key, h in nav.health.sources.items()} == before
     nav.advance(nav.t_s + 5.0)
     assert nav.health.sources["HE01:heading"].status.value == "timed_out"
+
+
+def rolling_ship(datum, vru: bool):
+    """60 s at rest with a fix at 1 Hz, a heading at 2 Hz, and (vru) a 5 Hz VRU rolling 3 deg at 8 s: items in
+    time order, the VRU's between the filtered ones."""
+    from navfilter.core.measurement import Measurement
+
+    t, out = 1_750_000_000.0, []
+    for k in range(300):
+        tk = t + k * 0.2
+        if k % 5 == 0:
+            out.append(Measurement(Kind.POSITION, "GP01", tk, tk, {"lat_rad": datum.lat_rad, "lon_rad": datum.lon_rad}))
+        if k % 5 in (0, 2):
+            out.append(Measurement(Kind.HEADING, "HE01", tk, tk, {"heading_rad": 0.01}))
+        if vru:
+            roll = 0.02 + 0.05 * np.sin(2 * np.pi * k * 0.2 / 8.0)
+            out.append(Measurement(Kind.ATTITUDE, "VR01", tk, tk, {"roll_rad": roll, "pitch_rad": 0.0}))
+    return out
+
+
+def stepwise_and_at_once(ships, datum, items):
+    stepwise = Navigator(ships["zeefakkel"], load_sensor_suite("full"), datum)
+    at_once = Navigator(ships["zeefakkel"], load_sensor_suite("full"), datum)
+    for m in items:
+        stepwise.push(m)
+        stepwise.advance(m.t_meas_s)
+        at_once.push(m)
+    at_once.advance(items[-1].t_meas_s)
+    stepwise.advance(items[-1].t_meas_s)
+    return stepwise, at_once
+
+
+def test_without_a_vru_the_horizons_do_not_matter(ships, trial):
+    stepwise, at_once = stepwise_and_at_once(ships, trial[1], rolling_ship(trial[1], vru=False))
+    np.testing.assert_allclose(at_once.x, stepwise.x, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.xfail(strict=True, reason="ATTITUDE is processed at the fused time, not predicted to its own: the VRU's "
+                   "tilt-error lag is read at a time that depends on where the horizons stopped, so a rewind (one "
+                   "pass) can differ from the in-order run (many horizons). Fixing it changes every estimate with a "
+                   "VRU: the integrator's decision.")
+def test_with_a_vru_the_horizons_do_not_matter(ships, trial):
+    """A rewind re-fuses in one pass what the in-order run fused over many horizons: exact only if the result
+    does not depend on where the horizons stopped."""
+    stepwise, at_once = stepwise_and_at_once(ships, trial[1], rolling_ship(trial[1], vru=True))
+    assert at_once.inputs.roll_lf_rad == pytest.approx(stepwise.inputs.roll_lf_rad, abs=1e-12)

@@ -84,7 +84,7 @@ class Inputs:
     wind_n_mps: float = 0.0
     wind_e_mps: float = 0.0
     t_wind_s: float = -math.inf
-    wind_active: bool = False  # its load is in the model (the navigator switches this)
+    wind_active: bool = False  # its load is in the model (wind_switch.py switches this)
     wind_folded: bool = False  # its last load went into the force states when it went stale
 
     def complete(self, ship: ShipParams, t_s: float, max_age_s: float) -> bool:

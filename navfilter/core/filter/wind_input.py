@@ -1,6 +1,6 @@
 """The anemometer as a known input of the process model: true wind from MWV, held, and its load.
 
-From each valid relative (apparent) wind reading the navigator forms the true wind over ground
+From each valid relative (apparent) wind reading the filter (wind_switch.py) forms the true wind over ground
 with the current state estimate (Fossen 2021 §10.1, the inverse of the anemometer's model in
 :mod:`navfilter.core.sensors.anemometer`):
 
@@ -14,7 +14,7 @@ with the current state estimate (Fossen 2021 §10.1, the inverse of the anemomet
                                                       u, v plus the current in body axes; r = r + r_w)
     w      = Rz(psi + psi_w) w_b                      NED air velocity over ground
 
-low-passes ``w`` (``tau_s`` of :class:`WindInputOptions`) and holds it in :class:`~.model.Inputs`.
+low-passes ``w`` (``tau_s`` of :class:`WindInputOptions`) and holds it in :class:`~.state.Inputs`.
 The process model then evaluates the wind load at its own state, as the simulator does (the
 relative wind at the reference point from the low-frequency motion):
 
@@ -32,7 +32,7 @@ Zeefakkel in 8 m/s wind, d(X/m)/du ~ 1e-3 1/s against ~3e-2 1/s), but d(N/I)/dps
 stiffness, ~1e-3 1/s^2 — is the only heading dependence the yaw equation has.
 
 The wind is an input only while it is fresh (``max_age_s``). When it goes stale (anemometer
-timed out or gated out), the navigator adds the last wind load to the force states (``fold``) and
+timed out or gated out), the wind switch adds the last wind load to the force states (``fold``) and
 returns to the force-state noise of a ship without an anemometer, so the model's acceleration is
 continuous and the force states take the wind over; when the wind comes back the same load is
 taken out of them again. Each time the wind input starts, the force states' variance is brought down to
