@@ -119,8 +119,8 @@ class LiveStream:
     oldest are dropped and counted as ``no_datum``)."""
 
     def __init__(self, make_navigator: Callable[[Datum], Navigator], decode_line: LineDecoder,
-                 decode_json: JsonDecoder | None = None, fusion_delay_s: float = FUSION_DELAY_S, datum: Datum | None = None,
-                 withhold: Callable[[Measurement, float], bool] | None = None,
+                 decode_json: JsonDecoder | None = None, fusion_delay_s: float = FUSION_DELAY_S,
+                 datum: Datum | None = None, withhold: Callable[[Measurement, float], bool] | None = None,
                  max_clock_offset_s: float | None = None, jump_accept_after: int = 20,
                  max_pending: int | None = None):
         if not (math.isfinite(fusion_delay_s) and fusion_delay_s >= 0.0):
