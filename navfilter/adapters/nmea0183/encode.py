@@ -76,43 +76,69 @@ def with_tag(source: str, t_s: float, line: str) -> str:
 
 def gga(t_s, lat_rad, lon_rad, quality, n_sats, hdop, alt_m, geoid_sep_m=0.0, talker="GP") -> str:
     """GGA, GNSS fix data (NMEA 0183 v4.10 / IEC 61162-1). Quality 0 (no fix) sends empty
-    position fields, as receivers do."""
-    if not 0 <= int(quality) <= 8 or not 0 <= int(n_sats) <= 99 or _finite(hdop) < 0.0:
-        raise ValueError("GGA quality must be 0-8, n_sats 0-99 and hdop >= 0")
+    position fields, as receivers do. ``n_sats`` or ``hdop`` None sends that field empty (a
+    dead-reckoned position has neither satellites nor a dilution of precision)."""
+    if not 0 <= int(quality) <= 8:
+        raise ValueError("GGA quality must be 0-8")
     position = ["", "", "", ""] if int(quality) == 0 else [*_lat(lat_rad), *_lon(lon_rad)]
-    fields = [_hhmmss(t_s), *position, str(int(quality)), f"{int(n_sats):02d}", _fmt(hdop, 2),
+    fields = [_hhmmss(t_s), *position, str(int(quality)), *_sats_hdop(n_sats, hdop, "GGA"),
               _fmt(alt_m, 2), "M", _fmt(geoid_sep_m, 2), "M", "", ""]
     return sentence(talker, "GGA", fields)
 
 
-def rmc(t_s, lat_rad, lon_rad, sog_mps, cog_rad, valid=True, talker="GP") -> str:
+def gns(t_s, lat_rad, lon_rad, mode, n_sats, hdop, alt_m, geoid_sep_m=0.0, nav_status=None, talker="GN") -> str:
+    """GNS, GNSS fix data (NMEA 0183 v4.10): ``mode`` one mode indicator character per system
+    (A autonomous, D differential, E estimated/dead reckoning, N no fix, ...); all ``N`` sends
+    empty position fields. ``n_sats``/``hdop`` None send empty fields; ``nav_status`` (v4.10:
+    S safe, C caution, U unsafe, V not valid) is left off when None."""
+    if not mode or any(char not in "ADEFMNPRS" for char in mode):
+        raise ValueError(f"GNS mode indicator must be letters of ADEFMNPRS, got {mode!r}")
+    if nav_status is not None and nav_status not in ("S", "C", "U", "V"):
+        raise ValueError(f"GNS navigational status must be S, C, U or V, got {nav_status!r}")
+    position = ["", "", "", ""] if set(mode) == {"N"} else [*_lat(lat_rad), *_lon(lon_rad)]
+    fields = [_hhmmss(t_s), *position, mode, *_sats_hdop(n_sats, hdop, "GNS"), _fmt(alt_m, 2),
+              _fmt(geoid_sep_m, 2), "", ""]
+    return sentence(talker, "GNS", fields + ([] if nav_status is None else [nav_status]))
+
+
+def rmc(t_s, lat_rad, lon_rad, sog_mps, cog_rad, valid=True, talker="GP", mode=None) -> str:
     """RMC, recommended minimum GNSS data (NMEA 0183 v4.10): UTC time and ddmmyy date from
-    t_s, SOG in knots, true COG in 0-360 degrees, mode A (autonomous). Not valid: status V,
-    mode N and empty position, speed and course, as receivers without a fix send."""
+    t_s, SOG in knots, true COG in 0-360 degrees, mode indicator ``mode`` (default A,
+    autonomous; E estimated/dead reckoning). Not valid: status V, mode N and empty position,
+    speed and course, as receivers without a fix send."""
+    mode = ("A" if valid else "N") if mode is None else mode
+    _check_mode(mode)
     if valid:
         fix = [*_lat(lat_rad), *_lon(lon_rad), _fmt(_speed_kn(sog_mps), 2), _deg_0_360(cog_rad, 2)]
     else:
         fix = [""] * 6
-    fields = [_hhmmss(t_s), "A" if valid else "V", *fix, _ddmmyy(t_s), "", "", "A" if valid else "N"]
+    fields = [_hhmmss(t_s), "A" if valid else "V", *fix, _ddmmyy(t_s), "", "", mode]
     return sentence(talker, "RMC", fields)
 
 
-def vtg(sog_mps, cog_rad, talker="GP") -> str:
-    """VTG, course over ground and ground speed (NMEA 0183 v4.10): true course, knots, km/h."""
+def vtg(sog_mps, cog_rad, talker="GP", mode="A") -> str:
+    """VTG, course over ground and ground speed (NMEA 0183 v4.10): true course, knots, km/h,
+    mode indicator (A autonomous, E estimated; N, not valid, sends the values empty)."""
+    _check_mode(mode)
+    if mode == "N":
+        return sentence(talker, "VTG", ["", "T", "", "M", "", "N", "", "K", "N"])
     knots = _speed_kn(sog_mps)
-    fields = [_deg_0_360(cog_rad, 2), "T", "", "M", _fmt(knots, 2), "N", _fmt(knots * 1.852, 2), "K", "A"]
+    fields = [_deg_0_360(cog_rad, 2), "T", "", "M", _fmt(knots, 2), "N", _fmt(knots * 1.852, 2), "K", mode]
     return sentence(talker, "VTG", fields)
 
 
 def gst(t_s, rms_m, sigma_major_m, sigma_minor_m, orientation_rad, sigma_lat_m, sigma_lon_m, sigma_alt_m,
         talker="GP") -> str:
     """GST, GNSS pseudorange error statistics (NMEA 0183 v4.10): 1-sigma errors in metres,
-    error-ellipse orientation in degrees from true north."""
-    sigmas = (rms_m, sigma_major_m, sigma_minor_m, sigma_lat_m, sigma_lon_m, sigma_alt_m)
+    error-ellipse orientation in degrees from true north. ``sigma_alt_m`` None sends it empty
+    (a solution without a height estimate)."""
+    sigmas = (rms_m, sigma_major_m, sigma_minor_m, sigma_lat_m, sigma_lon_m,
+              0.0 if sigma_alt_m is None else sigma_alt_m)
     if any(_finite(sigma) < 0.0 for sigma in sigmas):
         raise ValueError("GST standard deviations must be >= 0")
     fields = [_hhmmss(t_s), _fmt(rms_m, 3), _fmt(sigma_major_m, 3), _fmt(sigma_minor_m, 3),
-              _deg_0_360(orientation_rad, 1), _fmt(sigma_lat_m, 3), _fmt(sigma_lon_m, 3), _fmt(sigma_alt_m, 3)]
+              _deg_0_360(orientation_rad, 1), _fmt(sigma_lat_m, 3), _fmt(sigma_lon_m, 3),
+              "" if sigma_alt_m is None else _fmt(sigma_alt_m, 3)]
     return sentence(talker, "GST", fields)
 
 
@@ -131,6 +157,30 @@ def hdt(heading_rad, talker="HE", decimals=1) -> str:
 def rot(rate_rad_s, valid=True, talker="HE") -> str:
     """ROT, rate of turn (NMEA 0183 v4.10) in degrees per minute, "-" = bow turns to port."""
     return sentence(talker, "ROT", [_fmt(math.degrees(_finite(rate_rad_s)) * 60.0, 2), "A" if valid else "V"])
+
+
+def ths(heading_rad, mode="A", talker="IN", decimals=1) -> str:
+    """THS, true heading and status (NMEA 0183 v4.10): 0-360 degrees and mode indicator A
+    (autonomous), E (estimated/dead reckoning), M (manual), S (simulator) or V (not valid,
+    heading sent empty)."""
+    if mode not in ("A", "E", "M", "S", "V"):
+        raise ValueError(f"THS mode indicator must be A, E, M, S or V, got {mode!r}")
+    return sentence(talker, "THS", ["" if mode == "V" else _deg_0_360(heading_rad, decimals), mode])
+
+
+def vdr(set_rad, drift_mps, talker="IN") -> str:
+    """VDR, set and drift (NMEA 0183 v4.10): set = the direction the current flows TOWARD,
+    0-360 degrees true (magnetic left empty), drift in knots."""
+    return sentence(talker, "VDR", [_deg_0_360(set_rad, 1), "T", "", "M", _fmt(_speed_kn(drift_mps), 2), "N"])
+
+
+def mwd(from_rad, speed_mps, talker="WI") -> str:
+    """MWD, wind direction and speed (NMEA 0183 v4.10): the TRUE direction the wind comes
+    FROM, 0-360 degrees true (magnetic left empty), speed in knots and m/s."""
+    if _finite(speed_mps) < 0.0:
+        raise ValueError("MWD wind speed must be >= 0")
+    return sentence(talker, "MWD", [_deg_0_360(from_rad, 1), "T", "", "M", _fmt(float(speed_mps) / KNOT_MPS, 1), "N",
+                                    _fmt(speed_mps, 1), "M"])
 
 
 def vhw(speed_through_water_mps, heading_true_rad=None, talker="VW") -> str:
@@ -156,13 +206,16 @@ def pashr(t_s, heading_rad, roll_rad, pitch_rad, heave_m, roll_sigma_rad, pitch_
     """$PASHR attitude (Applanix POS MV / Trimble RT300 layout, pynmea2 ``ash.ASHRATT``).
 
     Roll + starboard down and pitch + bow up are sent unchanged; heave is sent + UP, i.e.
-    ``-heave_m`` of navfilter's + down heave. Time hhmmss.sss, angles in degrees."""
-    if any(_finite(sigma) < 0.0 for sigma in (roll_sigma_rad, pitch_sigma_rad, heading_sigma_rad)):
+    ``-heave_m`` of navfilter's + down heave. Time hhmmss.sss, angles in degrees. An accuracy
+    given as None is sent empty."""
+    if any(sigma is not None and _finite(sigma) < 0.0
+           for sigma in (roll_sigma_rad, pitch_sigma_rad, heading_sigma_rad)):
         raise ValueError("PASHR accuracy estimates must be >= 0")
+    sigmas = ["" if sigma is None else _fmt(math.degrees(sigma), 3)
+              for sigma in (roll_sigma_rad, pitch_sigma_rad, heading_sigma_rad)]
     fields = [_hhmmss(t_s, 3), _deg_0_360(heading_rad, 2), "T", _fmt(math.degrees(_finite(roll_rad)), 2),
-              _fmt(math.degrees(_finite(pitch_rad)), 2), _fmt(-_finite(heave_m), 2),
-              _fmt(math.degrees(roll_sigma_rad), 3), _fmt(math.degrees(pitch_sigma_rad), 3),
-              _fmt(math.degrees(heading_sigma_rad), 3), str(int(aiding)), str(int(imu_status))]
+              _fmt(math.degrees(_finite(pitch_rad)), 2), _fmt(-_finite(heave_m), 2), *sigmas,
+              str(int(aiding)), str(int(imu_status))]
     return sentence("P", "ASHR", fields)
 
 
@@ -224,6 +277,18 @@ def mwv(angle_rad, speed_mps, reference="R", units="N", valid=True, talker="WI")
         raise ValueError("MWV wind speed must be >= 0")
     return sentence(talker, "MWV", [_deg_0_360(angle_rad, 1), reference, _fmt(float(speed_mps) * scale, 1), units,
                                     "A" if valid else "V"])
+
+
+def _sats_hdop(n_sats, hdop, kind: str) -> list[str]:
+    if n_sats is not None and not 0 <= int(n_sats) <= 99 or hdop is not None and _finite(hdop) < 0.0:
+        raise ValueError(f"{kind} n_sats must be 0-99 and hdop >= 0")
+    return ["" if n_sats is None else f"{int(n_sats):02d}", "" if hdop is None else _fmt(hdop, 2)]
+
+
+def _check_mode(mode: str) -> None:
+    """NMEA 0183 v2.3+ mode indicator of RMC/VTG (one letter)."""
+    if mode not in ("A", "D", "E", "F", "M", "N", "P", "R", "S"):
+        raise ValueError(f"mode indicator must be one of A D E F M N P R S, got {mode!r}")
 
 
 def _finite(value) -> float:
