@@ -60,7 +60,8 @@ def test_every_sentence_of_real_estimates_parses_with_pynmeagps_and_pynmea2(stat
                     pynmea2.parse(line, check=True)
             else:
                 pynmea2.parse(line, check=True)
-    assert set(counts) == {"GGA", "RMC", "VTG", "GNS", "GST", "ZDA", "HDT", "THS", "ROT", "VDR", "MWD", "ASHR"}
+    assert set(counts) == {"GGA", "RMC", "VTG", "GNS", "GST", "GBS", "SRFEPE", "ZDA", "HDT", "THS",
+                           "ROT", "VDR", "MWD", "ASHR"}
 
 
 def test_aided_estimates_carry_the_receivers_fix_and_dead_reckoning_claims_no_satellites(states):
@@ -100,7 +101,8 @@ def test_a_position_beyond_the_sigma_limit_is_sent_as_no_fix():
     assert (msgs["RMC"].status, msgs["RMC"].posMode, msgs["RMC"].lat) == ("V", "N", "")
     assert (msgs["GGA"].quality, msgs["GGA"].lat, msgs["GGA"].HDOP) == (0, "", "")
     assert (msgs["GNS"].posMode, msgs["GNS"].navStatus, msgs["VTG"].posMode, msgs["VTG"].sogn) == ("N", "V", "N", "")
-    assert msgs["GST"].stdLat == 150.0  # the error statistics still say how bad it is
+    assert msgs["GST"].stdLat == 150.0 and msgs["GBS"].errLat == 150.0  # the statistics still say how bad
+    assert msgs["SRFEPE"].field_02 == "V"
     assert "RMC" in by_id(estimate_sentences(1.75e9, values | {"sigma_north_m": 99.0}, FIX, ALL)) and \
         by_id(estimate_sentences(1.75e9, values | {"sigma_north_m": 99.0}, FIX, ALL))["RMC"].status == "A"
 
@@ -113,6 +115,14 @@ def test_gst_carries_the_filter_sigmas_and_the_covariance_ellipse(states):
         assert gst.rangeRms == pytest.approx(math.hypot(values["sigma_north_m"], values["sigma_east_m"]), abs=5e-4)
         assert gst.stdMajor == pytest.approx(max(values["sigma_north_m"], values["sigma_east_m"]), abs=5e-4)
         assert gst.stdAlt == ""
+        msgs = by_id(estimate_sentences(t, values, FIX, ALL, ["GGA", "GBS", "EPE"]))
+        gbs, epe = msgs["GBS"], msgs["SRFEPE"]
+        assert (gbs.errLat, gbs.errLon, gbs.errAlt, gbs.svid) == pytest.approx(
+            (values["sigma_north_m"], values["sigma_east_m"], "", ""), abs=5e-4)
+        assert gbs.time == msgs["GGA"].time  # gpsd takes GBS errors only for the fix of the same time
+        assert (epe.field_02, epe.field_03) == ("A", "")  # valid, no HDOP claimed
+        assert float(epe.field_04) == pytest.approx(math.hypot(values["sigma_north_m"], values["sigma_east_m"]),
+                                                    abs=5e-3)
     rng = np.random.default_rng(7)
     for _ in range(50):  # the ellipse against numpy's eigen-decomposition of the north/east covariance
         a = rng.normal(size=(2, 2)) * rng.uniform(0.5, 20.0)
@@ -191,7 +201,7 @@ def test_schedule_sends_each_sentence_at_its_rate_aligned_to_whole_seconds(state
     per_kind = {}
     for t, msgs in emitted:
         for msg in msgs:
-            assert msg.talker == "II"
+            assert msg.talker == ("P" if msg.msgID == "SRFEPE" else "II")
             per_kind.setdefault(msg.msgID, []).append(t)
     assert len(per_kind["GGA"]) == len(per_kind["ZDA"]) == 10 and len(per_kind["THS"]) == len(window)
     assert len({math.floor(t) for t in per_kind["ZDA"]}) == 10

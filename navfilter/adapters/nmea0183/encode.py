@@ -142,6 +142,27 @@ def gst(t_s, rms_m, sigma_major_m, sigma_minor_m, orientation_rad, sigma_lat_m, 
     return sentence(talker, "GST", fields)
 
 
+def gbs(t_s, sigma_lat_m, sigma_lon_m, sigma_alt_m=None, talker="GP") -> str:
+    """GBS, GNSS satellite fault detection (NMEA 0183 v3.0+): the expected 1-sigma errors in
+    latitude, longitude and altitude in metres (altitude None: empty); the failed-satellite
+    fields (PRN, probability, bias, its sigma) are left empty. Time of the fix it refers to."""
+    sigmas = [sigma_lat_m, sigma_lon_m] + ([] if sigma_alt_m is None else [sigma_alt_m])
+    if any(_finite(sigma) < 0.0 for sigma in sigmas):
+        raise ValueError("GBS expected errors must be >= 0")
+    fields = [_hhmmss(t_s), _fmt(sigma_lat_m, 3), _fmt(sigma_lon_m, 3),
+              "" if sigma_alt_m is None else _fmt(sigma_alt_m, 3), "", "", "", ""]
+    return sentence(talker, "GBS", fields)
+
+
+def psrfepe(t_s, ehpe_m, valid=True) -> str:
+    """$PSRFEPE, SiRF estimated position errors (the layout gpsd reads into TPV ``eph``): time
+    hhmmss.sss, status A/V, HDOP, EHPE in metres; HDOP and the vertical, speed and heading
+    errors are left empty, so no dilution of precision is claimed."""
+    if _finite(ehpe_m) < 0.0:
+        raise ValueError("PSRFEPE EHPE must be >= 0")
+    return sentence("P", "SRFEPE", [_hhmmss(t_s, 3), "A" if valid else "V", "", _fmt(ehpe_m, 2), "", "", ""])
+
+
 def zda(t_s, talker="GP") -> str:
     """ZDA, UTC time and date (NMEA 0183 v4.10); local zone sent as 00,00."""
     stamp = _utc(t_s)[0]

@@ -19,6 +19,12 @@ What the output claims, and why:
 * **GST** carries the filter's own position sigmas (lat = north, lon = east, ellipse from the
   2x2 position covariance when ``cov_north_east_m2`` is in the estimate, else the axes);
   its RMS field is the horizontal RMS sqrt(sigma_n^2 + sigma_e^2), altitude sigma empty.
+  GBS (standard since NMEA 3.0) repeats the north/east sigmas as the expected latitude/longitude
+  errors: gpsd reads them as TPV ``epy``/``epx``; gpsd does not fold GST into TPV.
+* **EPE**: ``$PSRFEPE`` with the horizontal RMS as EHPE and HDOP empty, the one sentence gpsd
+  reads into TPV ``eph`` without an HDOP; without it gpsd's ``eph`` is HDOP x UERE of the last
+  fix that had an HDOP (stale while dead reckoning). Consumers ignore proprietary sentences they
+  do not know; a rate of 0 leaves it out.
 * **Heading**: THS mode A while a gyrocompass aids the heading (``full``, ``dead_reckoning``),
   E while the heading is itself dead reckoned (``no_heading``, ``model_only``), V when its
   sigma exceeds ``max_heading_sigma_rad``. HDT cannot say "estimated", so it is sent only
@@ -42,10 +48,12 @@ GYRO_MODES = ("full", "dead_reckoning")
 """Navigator modes in which a gyrocompass aids the heading."""
 
 DEFAULT_RATES_HZ: Mapping[str, float] = {
-    "GGA": 1.0, "RMC": 1.0, "VTG": 1.0, "GNS": 1.0, "GST": 1.0, "ZDA": 1.0,
+    "GGA": 1.0, "RMC": 1.0, "VTG": 1.0, "GNS": 1.0, "GST": 1.0, "GBS": 1.0, "EPE": 1.0, "ZDA": 1.0,
     "HDT": 10.0, "THS": 10.0, "ROT": 10.0, "VDR": 1.0, "MWD": 1.0, "VRU": 10.0,
 }
-"""Sentence -> output rate in Hz. ``VRU`` is the configured motion-sensor sentence."""
+"""Sentence -> output rate in Hz, in the order they are sent within an estimate. ``VRU`` is the
+configured motion-sensor sentence, ``EPE`` the $PSRFEPE error estimate. GBS and EPE come after
+GGA/RMC because gpsd ties them to the fix of the same time."""
 SENTENCES = tuple(DEFAULT_RATES_HZ)
 VRU_FORMATS = ("PASHR", "TSS1")
 _FAA_MODE_OF_QUALITY = {1: "A", 2: "D", 3: "P", 4: "R", 5: "F"}
@@ -139,6 +147,10 @@ def estimate_sentences(t_s: float, values: Mapping, fix_values: Mapping, options
         elif kind == "GST":
             out.append(encode.gst(t_s, errors.horizontal_rms_m, errors.major_m, errors.minor_m, errors.orientation_rad,
                                   errors.north_m, errors.east_m, None, talker=talker))
+        elif kind == "GBS":
+            out.append(encode.gbs(t_s, errors.north_m, errors.east_m, None, talker=talker))
+        elif kind == "EPE":
+            out.append(encode.psrfepe(t_s, errors.horizontal_rms_m, valid=usable))
         elif kind == "ZDA":
             out.append(encode.zda(t_s, talker=talker))
         elif kind == "HDT":
