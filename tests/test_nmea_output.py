@@ -20,7 +20,8 @@ from navfilter.adapters.nmea0183 import encode
 from navfilter.adapters.nmea0183.decode import parse_tss1, split_tag
 from navfilter.adapters.nmea0183.estimate_out import (EstimateNmea, NmeaOutOptions, NmeaSchedule, SENTENCES,
                                                       estimate_sentences, frame)
-from navfilter.adapters.nmea_out import MAX_DATAGRAM_BYTES, TcpNmeaServer, UdpNmeaSender, parse_endpoint
+from navfilter.adapters.nmea_out import (MAX_DATAGRAM_BYTES, NmeaTransports, TcpNmeaServer, UdpNmeaSender,
+                                        parse_endpoint)
 from navfilter.adapters.replay import Withhold, run_replay
 from navfilter.config import load_sensor_suite, load_ship
 
@@ -150,8 +151,8 @@ def test_vdr_is_the_estimated_current_and_mwd_the_fused_true_wind(states):
             mwd = msgs["MWD"]
             off_deg = (mwd.dirT - math.degrees(values["wind_from_rad"]) + 180.0) % 360.0 - 180.0  # comes from
             assert abs(off_deg) <= 0.051 and mwd.dirM == ""
-            assert (mwd.speedM, mwd.speedN) == pytest.approx((values["wind_speed_mps"], values["wind_speed_mps"] / KNOT),
-                                                             abs=0.051)
+            speed = values["wind_speed_mps"]
+            assert (mwd.speedM, mwd.speedN) == pytest.approx((speed, speed / KNOT), abs=0.051)
             winds += 1
     assert winds > 10
     t, values = states[-1]
@@ -346,3 +347,22 @@ def test_a_client_that_stops_reading_is_dropped_and_never_blocks_the_sender(stat
         wait_for(lambda: (server.poll(), len(reader.data))[1] == sent * len(payload), "the reader's data")
         assert bytes(reader.data) == payload * sent
         stalled.close(), reader.close()
+
+
+def test_transports_of_the_daemon_config_send_to_udp_and_tcp_at_once(states):
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver.bind(("127.0.0.1", 0))
+    receiver.settimeout(5.0)
+    payload = frame(estimate_sentences(states[0][0], states[0][1], FIX, NmeaOutOptions()), states[0][0])
+    assert not NmeaTransports()
+    with NmeaTransports(udp="127.0.0.1:%d" % receiver.getsockname()[1], tcp="127.0.0.1:0") as out:
+        client = Reader(out.tcp.address)
+        client.start()
+        wait_for(lambda: (out.poll(), out.tcp.clients)[1] == 1, "a TCP client")
+        out.send(payload)
+        assert receiver.recv(65536) == payload
+        wait_for(lambda: bytes(client.data) == payload, "the TCP payload")
+        stats = out.stats()
+        assert stats["udp"]["payloads"] == stats["tcp"]["payloads"] == 1 and stats["tcp"]["clients"] == 1
+        client.close()
+    receiver.close()

@@ -174,6 +174,53 @@ class TcpNmeaServer:
         self.close()
 
 
+class NmeaTransports:
+    """The daemon's ``[output.nmea]`` transports: a UDP sender and/or a TCP server, or neither."""
+
+    def __init__(self, udp: str | None = None, tcp: str | None = None, broadcast: bool = False,
+                 max_backlog_bytes: int = DEFAULT_MAX_BACKLOG_BYTES):
+        self.udp = UdpNmeaSender(*parse_endpoint(udp), broadcast=broadcast) if udp else None
+        try:
+            self.tcp = TcpNmeaServer(*parse_endpoint(tcp), max_backlog_bytes=max_backlog_bytes) if tcp else None
+        except OSError:
+            if self.udp:
+                self.udp.close()
+            raise
+
+    def __bool__(self) -> bool:
+        return self.udp is not None or self.tcp is not None
+
+    def send(self, payload: bytes) -> None:
+        for transport in (self.udp, self.tcp):
+            if transport is not None:
+                transport.send(payload)
+
+    def poll(self) -> None:
+        """Accept TCP clients and write their backlog between payloads (call at any rate)."""
+        if self.tcp is not None:
+            self.tcp.poll()
+
+    def stats(self) -> dict:
+        """Counters for health: ``{"udp": {...}, "tcp": {..., "clients": n}}`` of the open transports."""
+        out = {}
+        if self.udp is not None:
+            out["udp"] = vars(self.udp.stats).copy()
+        if self.tcp is not None:
+            out["tcp"] = vars(self.tcp.stats) | {"clients": self.tcp.clients}
+        return out
+
+    def close(self) -> None:
+        for transport in (self.udp, self.tcp):
+            if transport is not None:
+                transport.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 def _datagrams(payload: bytes):
     """Payload split at line ends into pieces of at most MAX_DATAGRAM_BYTES (a longer line alone)."""
     if len(payload) <= MAX_DATAGRAM_BYTES:

@@ -41,6 +41,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from navfilter.adapters.nmea0183 import encode
+from navfilter.core.sensors.vru import VRU_SENTENCES
 
 AIDED_MODES = ("full", "no_heading")
 """Navigator modes in which GPS aids the position."""
@@ -55,7 +56,6 @@ DEFAULT_RATES_HZ: Mapping[str, float] = {
 configured motion-sensor sentence, ``EPE`` the $PSRFEPE error estimate. GBS and EPE come after
 GGA/RMC because gpsd ties them to the fix of the same time."""
 SENTENCES = tuple(DEFAULT_RATES_HZ)
-VRU_FORMATS = ("PASHR", "TSS1")
 _FAA_MODE_OF_QUALITY = {1: "A", 2: "D", 3: "P", 4: "R", 5: "F"}
 _FIX_QUALITIES = tuple(_FAA_MODE_OF_QUALITY)
 _TSS1_STATUS = {"full": "F", "no_heading": "G", "dead_reckoning": "H", "model_only": "U"}
@@ -82,8 +82,8 @@ class NmeaOutOptions:
             raise ValueError(f"unknown NMEA output sentences {unknown}; known: {', '.join(SENTENCES)}")
         if any(not math.isfinite(rate) or rate < 0.0 for rate in self.rates_hz.values()):
             raise ValueError("NMEA output rates must be finite and >= 0 Hz")
-        if self.vru_format is not None and self.vru_format not in VRU_FORMATS:
-            raise ValueError(f"VRU format must be one of {VRU_FORMATS} or None, got {self.vru_format!r}")
+        if self.vru_format is not None and self.vru_format not in VRU_SENTENCES:
+            raise ValueError(f"VRU format must be one of {VRU_SENTENCES} or None, got {self.vru_format!r}")
         if not self.max_position_sigma_m > 0.0 or not self.max_heading_sigma_rad > 0.0:
             raise ValueError("validity limits must be > 0")
 
