@@ -19,12 +19,16 @@ import socket
 import subprocess
 import threading
 import time
+from datetime import datetime, timezone
 
 import pytest
 from pynmeagps import NMEAReader
 
-from navfilter.adapters.nmea0183.estimate_out import NmeaOutOptions, estimate_sentences, frame
+from navfilter.adapters.bench_real import REAL_LOGS
+from navfilter.adapters.nmea0183.estimate_out import EstimateNmea, NmeaOutOptions, estimate_sentences, frame
 from navfilter.adapters.nmea_out import UdpNmeaSender
+from navfilter.adapters.real_replay import read_log
+from navfilter.core.measurement import Kind
 
 pytestmark = pytest.mark.skipif(
     shutil.which("gpsd") is None or shutil.which("gpspipe") is None,
@@ -157,3 +161,54 @@ def test_gpsd_drops_the_fix_when_the_estimate_is_beyond_its_limit(gpsd):
     feed(gpsd, values, FIX)
     tpv = gpsd.wait_for(lambda r: r.get("class") == "TPV" and "mode" in r, "TPV")[-1]
     assert tpv["mode"] == 1 and "lat" not in tpv  # MODE_NO_FIX
+
+
+def iso_s(text: str) -> float:
+    return datetime.strptime(text, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc).timestamp()
+
+
+def test_gpsd_follows_the_real_bg_log_within_5_m_and_shows_dr_while_gps_is_withheld(gpsd):
+    """The B&G Zeus2 log replayed (GPS withheld 30-60 s and 80-140 s, bench_real's windows), its
+    estimates sent as the daemon sends them (rates, latest GGA fix), faster than real time."""
+    log = REAL_LOGS[0]
+    result = log.replay()
+    fixes = sorted((m for m in read_log(log.path).measurements if m.kind is Kind.POSITION and "n_sats" in m.values),
+                   key=lambda m: m.t_meas_s)
+    withheld = [(result.t_first_s + t0, result.t_first_s + t1) for t0, t1 in log.windows]
+    output, fix, sent, pending = EstimateNmea(NmeaOutOptions()), {}, {}, list(fixes)
+    with UdpNmeaSender("127.0.0.1", gpsd.source_port) as sender:
+        for out in (o for o in result.outputs if o.kind == "state"):
+            while pending and pending[0].t_meas_s <= out.t_s:
+                m = pending.pop(0)
+                if not any(t0 <= m.t_meas_s < t1 for t0, t1 in withheld):
+                    fix = dict(m.values)
+            lines = output.lines(out.t_s, out.values, fix)
+            if any(line.startswith("$INGGA") for line in lines):
+                sent[round(out.t_s, 2)] = out.values
+                sender.send(frame(lines, out.t_s))
+                time.sleep(0.03)
+    last = max(sent)
+    gpsd.wait_for(lambda r: r.get("class") == "TPV" and "time" in r and iso_s(r["time"]) >= last - 1e-3, "last TPV")
+    tpvs = {round(iso_s(r["time"]), 2): r for r in gpsd.reports if r.get("class") == "TPV" and "lat" in r}
+    own = {round(m.t_meas_s, 2): m.values for m in fixes}
+    aided_m, dr = [], 0
+    missing = [t - result.t_first_s for t in sent if t not in tpvs]
+    assert all(t_s < 3.0 for t_s in missing), missing  # gpsd learns the cycle's last sentence first
+    for t, values in sent.items():
+        if t < result.t_first_s + 3.0:
+            continue
+        tpv = tpvs[t]
+        in_outage = any(t0 <= t < t1 for t0, t1 in withheld)
+        if values["mode"] in ("dead_reckoning", "model_only"):
+            dr += 1
+            assert tpv["status"] == STATUS_DR  # in the outages and until the first fix after each
+            assert tpv["eph"] >= math.hypot(values["sigma_north_m"], values["sigma_east_m"]) - 0.006
+        elif not in_outage and t in own:
+            lat0, lon0 = own[t]["lat_rad"], own[t]["lon_rad"]
+            north = (math.radians(tpv["lat"]) - lat0) * 6_371_000.0
+            east = (math.radians(tpv["lon"]) - lon0) * 6_371_000.0 * math.cos(lat0)
+            aided_m.append(math.hypot(north, east))
+    assert dr > 60 and len(aided_m) > 40
+    assert max(aided_m) < 5.0, f"gpsd TPV vs the log's fixes: max {max(aided_m):.2f} m"
+    print(f"gpsd TPV - log fix while aided: n={len(aided_m)} median {sorted(aided_m)[len(aided_m) // 2]:.2f} m "
+          f"max {max(aided_m):.2f} m; DR TPVs {dr}")
