@@ -76,10 +76,10 @@ def test_aided_estimates_carry_the_receivers_fix_and_dead_reckoning_claims_no_sa
         assert gga.lon == pytest.approx(math.degrees(values["lon_rad"]), abs=2e-7)
         if mode in ("full", "no_heading"):
             assert (gga.quality, gga.numSV, gga.HDOP) == (2, 9, 1.2)
-            assert (rmc.posMode, vtg.posMode, gns.posMode, gns.navStatus) == ("D", "D", "D", "S")
+            assert (rmc.posMode, vtg.posMode, gns.posMode, gns.navStatus, rmc.navStatus) == ("D", "D", "D", "S", "S")
         else:
             assert (gga.quality, gga.numSV, gga.HDOP, gns.numSV, gns.HDOP) == (6, "", "", "", "")
-            assert (rmc.posMode, vtg.posMode, gns.posMode, gns.navStatus) == ("E", "E", "E", "C")
+            assert (rmc.posMode, vtg.posMode, gns.posMode, gns.navStatus, rmc.navStatus) == ("E", "E", "E", "C", "C")
         assert rmc.spd == pytest.approx(values["sog_mps"] / KNOT, abs=0.006)
         seen.add(mode)
     assert seen == {"full", "no_heading", "dead_reckoning", "model_only"}
@@ -99,7 +99,7 @@ def test_a_position_beyond_the_sigma_limit_is_sent_as_no_fix():
               "mode": "model_only", "sigma_north_m": 150.0, "sigma_east_m": 20.0, "sigma_heading_rad": 0.05,
               "current_n_mps": 0.0, "current_e_mps": 0.0}
     msgs = by_id(estimate_sentences(1.75e9, values, FIX, ALL))
-    assert (msgs["RMC"].status, msgs["RMC"].posMode, msgs["RMC"].lat) == ("V", "N", "")
+    assert (msgs["RMC"].status, msgs["RMC"].posMode, msgs["RMC"].lat, msgs["RMC"].navStatus) == ("V", "N", "", "V")
     assert (msgs["GGA"].quality, msgs["GGA"].lat, msgs["GGA"].HDOP) == (0, "", "")
     assert (msgs["GNS"].posMode, msgs["GNS"].navStatus, msgs["VTG"].posMode, msgs["VTG"].sogn) == ("N", "V", "N", "")
     assert msgs["GST"].stdLat == 150.0 and msgs["GBS"].errLat == 150.0  # the statistics still say how bad

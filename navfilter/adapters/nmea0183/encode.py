@@ -101,19 +101,22 @@ def gns(t_s, lat_rad, lon_rad, mode, n_sats, hdop, alt_m, geoid_sep_m=0.0, nav_s
     return sentence(talker, "GNS", fields + ([] if nav_status is None else [nav_status]))
 
 
-def rmc(t_s, lat_rad, lon_rad, sog_mps, cog_rad, valid=True, talker="GP", mode=None) -> str:
+def rmc(t_s, lat_rad, lon_rad, sog_mps, cog_rad, valid=True, talker="GP", mode=None, nav_status=None) -> str:
     """RMC, recommended minimum GNSS data (NMEA 0183 v4.10): UTC time and ddmmyy date from
     t_s, SOG in knots, true COG in 0-360 degrees, mode indicator ``mode`` (default A,
     autonomous; E estimated/dead reckoning). Not valid: status V, mode N and empty position,
-    speed and course, as receivers without a fix send."""
+    speed and course, as receivers without a fix send. ``nav_status`` (v4.10: S safe, C caution,
+    U unsafe, V not valid) is appended when given."""
     mode = ("A" if valid else "N") if mode is None else mode
     _check_mode(mode)
+    if nav_status is not None and nav_status not in ("S", "C", "U", "V"):
+        raise ValueError(f"RMC navigational status must be S, C, U or V, got {nav_status!r}")
     if valid:
         fix = [*_lat(lat_rad), *_lon(lon_rad), _fmt(_speed_kn(sog_mps), 2), _deg_0_360(cog_rad, 2)]
     else:
         fix = [""] * 6
     fields = [_hhmmss(t_s), "A" if valid else "V", *fix, _ddmmyy(t_s), "", "", mode]
-    return sentence(talker, "RMC", fields)
+    return sentence(talker, "RMC", fields + ([] if nav_status is None else [nav_status]))
 
 
 def vtg(sog_mps, cog_rad, talker="GP", mode="A") -> str:

@@ -15,7 +15,9 @@ What the output claims, and why:
   matching FAA letter (A, D, P, R, F).
 * **Dead reckoning** (``dead_reckoning`` or ``model_only``): GGA quality 6 with the satellite
   and HDOP fields EMPTY (there is no satellite geometry to report; ``0.00`` would claim a
-  perfect one), RMC/VTG/GNS mode E, RMC status A while usable, GNS navigational status C.
+  perfect one), RMC/VTG/GNS mode E, RMC status A while usable (the u-blox convention for a
+  sensor-aided DR fix; an ECDIS shows it as estimated), RMC/GNS navigational status C (caution;
+  S safe while aided, V not valid).
 * **GST** carries the filter's own position sigmas (lat = north, lon = east, ellipse from the
   2x2 position covariance when ``cov_north_east_m2`` is in the estimate, else the axes);
   its RMS field is the horizontal RMS sqrt(sigma_n^2 + sigma_e^2), altitude sigma empty.
@@ -133,16 +135,17 @@ def estimate_sentences(t_s: float, values: Mapping, fix_values: Mapping, options
     faa = {0: "N", 6: "E"}.get(quality) or _FAA_MODE_OF_QUALITY[quality]
     heading_mode = _heading_mode(values, options)
     sog, cog, heading = values["sog_mps"], values["cog_rad"], values["heading_rad"]
+    nav_status = "V" if not usable else ("S" if aided else "C")
     out = []
     for kind in kinds:
         if kind == "GGA":
             out.append(encode.gga(t_s, lat, lon, quality, n_sats, hdop, 0.0, talker=talker))
         elif kind == "RMC":
-            out.append(encode.rmc(t_s, lat, lon, sog, cog, valid=usable, talker=talker, mode=faa))
+            out.append(encode.rmc(t_s, lat, lon, sog, cog, valid=usable, talker=talker, mode=faa,
+                                  nav_status=nav_status))
         elif kind == "VTG":
             out.append(encode.vtg(sog, cog, talker=talker, mode=faa))
         elif kind == "GNS":
-            nav_status = "V" if not usable else ("S" if aided else "C")
             out.append(encode.gns(t_s, lat, lon, faa, n_sats, hdop, 0.0, nav_status=nav_status, talker=talker))
         elif kind == "GST":
             out.append(encode.gst(t_s, errors.horizontal_rms_m, errors.major_m, errors.minor_m, errors.orientation_rad,
