@@ -214,6 +214,8 @@ def test_tag_blocks_only_when_asked_and_then_with_the_estimate_time(states):
     t, values = states[5]
     lines = estimate_sentences(t, values, FIX, ALL)
     assert frame(lines, t).decode().split("\r\n")[:-1] == lines
+    assert EstimateNmea(NmeaOutOptions()).payload(lines, t) == frame(lines, t)
+    assert EstimateNmea(NmeaOutOptions(tag_blocks=True)).payload(lines, t) == frame(lines, t, "navfilter")
     tagged = frame(lines, t, "navfilter").decode().split("\r\n")[:-1]
     assert [split_tag(line).sentence for line in tagged] == lines
     assert all(split_tag(line).t_meas_s == pytest.approx(t, abs=5e-4) for line in tagged)

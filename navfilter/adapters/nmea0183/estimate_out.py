@@ -239,6 +239,10 @@ class EstimateNmea:
         kinds = self._schedule.due(t_s)
         return estimate_sentences(t_s, values, fix_values, self.options, kinds) if kinds else []
 
+    def payload(self, lines, t_s: float) -> bytes:
+        """The lines framed for a network transport: TAG-blocked only when ``tag_blocks``."""
+        return frame(lines, t_s, self.options.tag_source if self.options.tag_blocks else None)
+
 
 def frame(lines, t_s: float, tag_source: str | None = None) -> bytes:
     """Lines as one CR/LF-terminated payload, each TAG-blocked with ``t_s`` when ``tag_source``."""
