@@ -191,3 +191,18 @@ def test_file_name_time_is_japan_standard_time():
     assert esso.trial_kind("turn_cut_14-Sep-2020_15_58_08") == "turning-circle"
     with pytest.raises(ValueError):
         esso.start_time_s("trial.csv")
+
+
+@pytest.mark.parametrize("span_s", [200.0, 607.6, 671.6, 1049.0, 4000.0])
+def test_bench_windows_spread_over_the_trial_after_settling(span_s):
+    from navfilter.adapters.bench_real_trials import outage_windows
+
+    settle, recover, margin = 120.0, 60.0, 5.0
+    windows = outage_windows(span_s, (30.0, 60.0, 120.0), settle, recover, margin)
+    assert all(start >= settle and start + length <= span_s - margin for start, length in windows)
+    assert all(b[0] - (a[0] + a[1]) >= recover for a, b in zip(windows, windows[1:]))  # GPS back between
+    # greedy: no further window of the shortest length fits after the last one
+    end = windows[-1][0] + windows[-1][1] + recover if windows else settle
+    assert end + 30.0 > span_s - margin
+    if span_s >= settle + 210.0 + 2 * recover + margin:
+        assert {length for _, length in windows} == {30.0, 60.0, 120.0}
