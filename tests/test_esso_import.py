@@ -63,6 +63,9 @@ def test_rows_without_data_are_skipped_and_counted(imported):
     assert summary.skipped == empty
     assert summary.used == summary.rows - empty == len(csv_data["t"])
     assert summary.truth == summary.used
+    same = [all(csv_data[k][i] == csv_data[k][i - 1] for k in ("x_position_mid", "y_position_mid", "psi_hat"))
+            for i in range(1, len(csv_data["t"]))]
+    assert summary.held == sum(same)
     meta = read_metadata(summary.out_mcap)
     assert meta["rows_skipped"] == str(empty) and meta["sensor_suite"] == "esso-model"
 
@@ -164,7 +167,12 @@ def test_kinematic_filter_replays_the_imported_log(imported):
     err = evaluation.errors(est, read_truth(summary.out_mcap))
     settled = est["t"] - est["t"][0] > 10.0
     assert np.all(np.isfinite(err["position"]))
-    assert np.max(err["position"][settled]) < 0.2
+    # the truth itself lags where the logger held a stale position (runs up to 1.2 s, the last second of
+    # this trial among them: summary.held), by up to 0.2 m/s x 1.2 s: hence the percentile and the looser max
+    assert summary.held > 0
+    assert np.percentile(err["position"][settled], 99) < 0.2
+    assert np.sqrt(np.mean(err["position"][settled] ** 2)) < 0.1
+    assert np.max(err["position"][settled]) < 0.3
 
 
 def test_ship_file_is_the_fresh_water_particulars_route():

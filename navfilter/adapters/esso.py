@@ -73,6 +73,14 @@ class EssoTrial:
     skipped: int
     start_time_s: float  # UNIX time of t = 0
 
+    @property
+    def held(self) -> int:
+        """Rows whose position and heading repeat the previous row's exactly: the logger held a sample the
+        position/heading source had not updated (runs of 1-12 rows, up to 1.2 s, throughout the dataset), so
+        the truth lags there by up to the distance run in the hold. Kept as measured, and counted."""
+        c = self.columns
+        return int(np.sum((np.diff(c["x"]) == 0) & (np.diff(c["y"]) == 0) & (np.diff(c["psi"]) == 0)))
+
 
 @dataclass(frozen=True)
 class ImportSummary:
@@ -82,6 +90,7 @@ class ImportSummary:
     rows: int
     used: int
     skipped: int
+    held: int
     truth: int
     samples: int
     sentences: int
@@ -211,7 +220,8 @@ def import_esso(csv_path, out_mcap, nmea_log=None, seed: int = 0, log: str = "vb
         "ship": ship_params.name, "ship_file": str(ship), "trial": trial_kind(trial.name), "seed": str(seed),
         "sensor_suite": str(suite), "speed_log": log.upper(), "source_csv": Path(csv_path).name,
         "source_dataset": "FRT-DS-ESSO (NAOE-5thLab, Osaka University), CC BY-NC-SA 4.0",
-        "rows": str(trial.rows), "rows_skipped": str(trial.skipped), "start_time_s": f"{trial.start_time_s:.3f}",
+        "rows": str(trial.rows), "rows_skipped": str(trial.skipped),
+        "rows_held": str(trial.held), "start_time_s": f"{trial.start_time_s:.3f}",
         "datum_lat_deg": f"{math.degrees(datum.lat_rad):.8f}", "datum_lon_deg": f"{math.degrees(datum.lon_rad):.8f}",
         "frame": "pond x0 -> north, y0 -> east", "current": "0.00@0.0", "sea_state": "0",
         "devices": ",".join(f"{name}={p.source}" for name, p in suite_params.devices().items()),
@@ -219,7 +229,7 @@ def import_esso(csv_path, out_mcap, nmea_log=None, seed: int = 0, log: str = "vb
     counts = _write(_events(trial, suite_params, ship_params, datum, seed), suite_params, metadata, out_mcap, nmea_log)
     t = trial.columns["t"]
     return ImportSummary(Path(csv_path), Path(out_mcap), Path(nmea_log) if nmea_log else None, trial.rows, len(t),
-                         trial.skipped, counts[0], counts[1], counts[2], float(t[-1] - t[0]), log)
+                         trial.skipped, trial.held, counts[0], counts[1], counts[2], float(t[-1] - t[0]), log)
 
 
 def _write(events, suite, metadata, mcap_path, nmea_path) -> tuple[int, int, int]:
