@@ -214,3 +214,18 @@ def test_bench_windows_spread_over_the_trial_after_settling(span_s):
     assert end + 30.0 > span_s - margin
     if span_s >= settle + 210.0 + 2 * recover + margin:
         assert {length for _, length in windows} == {30.0, 60.0, 120.0}
+
+
+def test_bench_printer_reports_median_worst_and_heading_rms():
+    from navfilter.adapters.bench_real_trials import HeadingRow, RealTrialsResult, WindowRow, print_real_trials
+
+    windows = [WindowRow("a", "VHW", 120.0, 30.0, 1.0, 0.5), WindowRow("b", "VHW", 200.0, 30.0, 0.3, 0.6),
+               WindowRow("c", "VHW", 300.0, 30.0, 0.9, 0.3)]  # ratios 2.0, 0.5, 3.0
+    headings = [HeadingRow("a", "VHW", "auto", 2 * math.radians(2.0) ** 2, 2),
+                HeadingRow("a", "VHW", "kinematic", 4 * math.radians(0.5) ** 2, 4)]
+    lines = []
+    print_real_trials(RealTrialsResult(windows, headings), lines.append)
+    summary = next(line for line in lines if "VHW all" in line)
+    assert "median  2.00 over  3 windows" in summary and "worst  3.00 (c," in summary
+    assert "model better in 1/3" in summary
+    assert "heading RMS model 2.00 deg, kinematic 0.50 deg" in summary

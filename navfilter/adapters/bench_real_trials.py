@@ -173,7 +173,7 @@ def _summary(label: str, rows: list[WindowRow]) -> str:
     worst = max(rows, key=lambda r: r.ratio)
     better = sum(r.model_m < r.kinematic_m for r in rows)
     return (f"{label:14s}: median {statistics.median(r.ratio for r in rows):5.2f} over {len(rows):2d} windows, "
-            f"worst {worst.ratio:5.2f} ({worst.trial[-4:]} {worst.length_s:.0f} s from {worst.start_s:.0f} s), "
+            f"worst {worst.ratio:5.2f} ({worst.trial}, {worst.length_s:.0f} s from {worst.start_s:.0f} s), "
             f"model better in {better}/{len(rows)}")
 
 
