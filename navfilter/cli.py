@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from navfilter import cli_service, errors
+from navfilter import cli_import, cli_service, errors
 from navfilter.cli_args import (NON_NEGATIVE, POSITIVE, add_tool_args, bounded, check_ship_speed, given, input_file,
                                 labelled, option_of, output_file, parse_current, parse_datum, parse_duration,
                                 parse_speed, parse_wind, parse_withhold, subcommands, trial_truth)
@@ -51,9 +51,9 @@ def _add_metrics(sub):
 
 def _add_bench(sub):
     p = sub.add_parser("bench", help="benchmarks that print figures")
-    p.add_argument("what", choices=["sim", "accuracy", "speed", "real", "identify"],
+    p.add_argument("what", choices=["sim", "accuracy", "speed", "real", "real-trials", "identify"],
                    help="sim: simulator speed on a 1-hour survey, full sensor suite; accuracy: filter accuracy, "
-                        "outages, failures, Monte-Carlo consistency; speed: replay throughput and latency; real: the five real logs, GPS withheld; identify: GPS outages "
+                        "outages, failures, Monte-Carlo consistency; speed: replay throughput and latency; real: the five real logs, GPS withheld; real-trials: GPS outages in the shared ESSO model-ship trials; identify: GPS outages "
                         "with the identified against the true ship file")
     p.add_argument("--runs", type=bounded(int, 1), default=20, help="Monte-Carlo runs (accuracy)")
     p.add_argument("--parts", default="accuracy,outages,failures,consistency", help="accuracy: which tables")
@@ -154,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_healthcheck(sub)
     _add_bench(sub)
     cli_service.add_commands(sub)
+    cli_import.add_commands(sub)
     for _, command in subcommands(parser):  # after the command's name too: navfilter replay --debug ...
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return parser
@@ -320,6 +321,11 @@ def cmd_bench(args) -> int:
 
         bench_real()
         return 0
+    if args.what == "real-trials":
+        from navfilter.adapters.bench_real_trials import bench_real_trials_cli
+
+        bench_real_trials_cli()
+        return 0
     if args.what == "identify":
         from navfilter.adapters.bench_identify import bench_identify
 
@@ -364,7 +370,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     handlers = {"simulate": cmd_simulate, "trial-metrics": cmd_trial_metrics, "replay": cmd_replay,
                 "evaluate": cmd_evaluate, "ship": cmd_ship, "identify": cmd_identify, "healthcheck": cmd_healthcheck,
-                "bench": cmd_bench} | cli_service.HANDLERS
+                "bench": cmd_bench} | cli_service.HANDLERS | cli_import.HANDLERS
     try:
         return handlers[args.command](args)
     except (Exception, KeyboardInterrupt) as exc:

@@ -161,6 +161,10 @@ BAD_INPUT = {  # command -> [(arguments with {file} placeholders, exit code, tex
         ("--trial", "garbage", "not an MCAP file"), ("--trial", "empty", "not an MCAP file"),
         ("--trial", "est", "has no /truth channel"), ("--trial", "csv", "is a CSV"))]
         + [(["--trial", "{missing}"], 2, "no such file"), (["--rate", "0"], 2, "argument --rate")],
+    ("import", "esso"): [(["{missing}", "--out", "{out}"], 2, "no such file"),
+                         (["{garbage}", "--out", "{out}"], 1, "not an FRT-DS-ESSO trial"),
+                         (["{empty}", "--out", "{out}"], 1, "not an FRT-DS-ESSO trial"),
+                         (["{csv}", "--out", "{out}"], 1, "not an FRT-DS-ESSO trial")],
     ("bench-service",): [(["--minutes", "-1"], 2, "argument --minutes"), (["--idle", "never"], 2, "argument --idle")],
 }
 CASES = [(words, argv, code, text) for words, cases in BAD_INPUT.items() for argv, code, text in cases]

@@ -118,9 +118,9 @@ def trial_kind(name: str) -> str:
 def read_esso_csv(path: str | Path) -> EssoTrial:
     """The data rows of an FRT-DS-ESSO CSV; a row with an empty or non-finite field is skipped and counted."""
     path = Path(path)
-    with open(path, newline="") as f:
+    with open(path, newline="", encoding="ascii", errors="replace") as f:  # the data set is plain ASCII
         table = csv.reader(f)
-        header = [h.strip() for h in next(table)]
+        header = [h.strip() for h in next(table, [])]
         if tuple(header) != COLUMNS:
             raise ValueError(f"{path}: not an FRT-DS-ESSO trial (columns {header})")
         good, rows = [], 0
