@@ -1,12 +1,14 @@
 """Benchmarks that print figures: filter accuracy on fixed-seed scenarios, replay speed.
 
 `navfilter bench accuracy` simulates each scenario (seeded), replays it with the model-based and
-the kinematic filter, and prints the tables; `navfilter bench speed` replays a 1-hour full-suite
-survey and prints throughput and per-measurement latency. Nothing here asserts: numbers only.
+the kinematic filter, and prints the tables; `navfilter bench speed` replays the bundled 10-minute
+full-suite survey and prints, in one process, the MCAP read, decode-only, full-replay and generic filterpy EKF
+times, their ratios and the per-sentence latency. Nothing here asserts: numbers only.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import statistics
 from dataclasses import replace
@@ -16,13 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from navfilter.adapters.mcap.trial_log import read_truth
+from navfilter.adapters.mcap.trial_log import read_metadata, read_truth
 from navfilter.adapters.replay import (Withhold, json_measurement, make_stream, metadata_datum, nmea_line,
                                        raw_samples, run_replay)
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship
 from navfilter.core import evaluation
-from navfilter.core.filter.navigator import FilterOptions
+from navfilter.core.filter.navigator import FILTERED_KINDS, FilterOptions
+from navfilter.core.filter.state import N_STATES
 from navfilter.core.filter.stream import JSON, Rejected
 from navfilter.core.sim import scenario
 
@@ -231,9 +234,19 @@ def bench_accuracy(runs: int = 20, out=print, parts=("accuracy", "outages", "fai
             _monte_carlo(tmp, out, runs, *consistency)
 
 
-def _decode_only_s(samples) -> tuple[float, float]:
-    """(wall, CPU) seconds to decode the samples to measurements with the stream's own decoders, no filter."""
-    wall, cpu = time.perf_counter(), time.process_time()
+BUNDLED_SURVEY = Path(__file__).resolve().parents[2] / "replay" / "zeefakkel-survey-10min.mcap"
+"""The 10-minute full-suite survey of the repository (replay/README.md): the log ``bench speed`` measures."""
+
+
+def _cpu(f, *args):
+    """(result, CPU seconds) of f(*args)."""
+    cpu = time.process_time()
+    result = f(*args)
+    return result, time.process_time() - cpu
+
+
+def _decode_only(samples) -> None:
+    """Decode the samples to measurements with the stream's own decoders, no filter."""
     for channel, source, payload, t_arrival_s in samples:
         try:
             if channel == JSON:
@@ -244,23 +257,66 @@ def _decode_only_s(samples) -> tuple[float, float]:
                     nmea_line(line).sentence().to_measurements(source, t_arrival_s, t_arrival_s)
         except Rejected:
             pass
-    return time.perf_counter() - wall, time.process_time() - cpu
 
 
-def bench_speed(duration_s: float = 3600.0, out=print) -> None:
-    """Replay throughput of a full-suite Zeefakkel survey through ``LiveStream.feed`` (the daemon's path), the
-    per-sentence latency, and the split of the time between decoding and the filter: the decode-only time is
-    measured in a second pass over the same samples; the filter's share (push, fusion, prediction, outputs and
-    the stream's book-keeping) is the rest. CPU time is printed beside the wall time: on a shared machine the
-    process is descheduled now and then (a few ms each time, which also shows in the p99 latency)."""
+def _filtered_count(health: dict) -> int:
+    """Measurements of the filtered kinds the navigator took to fusion: those of its selected sources, each
+    once (duplicates and late ones are dropped before fusion)."""
+    kinds = {kind.value for kind in FILTERED_KINDS}
+    dropped = ("not_selected", "duplicate", "late")
+    return sum(h["received"] - sum(h["rejections"].get(r, 0) for r in dropped)
+               for h in health["sources"].values() if h["kind"] in kinds)
+
+
+def _filterpy_reference(n_updates: int) -> None:
+    """A generic filterpy ``ExtendedKalmanFilter`` of the navfilter's size (22 states, 2-D measurements): one
+    predict and one update per filtered measurement, F, Q, H and R fixed (a constant-velocity block structure).
+    The yardstick of the issue: what a plain Python EKF of that size costs per measurement."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    n = N_STATES
+    kf = ExtendedKalmanFilter(dim_x=n, dim_z=2)
+    f = np.eye(n)
+    f[0, 3] = f[1, 4] = f[2, 5] = 0.1
+    kf.F, kf.Q, kf.P, kf.R = f, np.eye(n) * 1e-4, np.eye(n), np.eye(2) * 0.5
+    hm = np.zeros((2, n))
+    hm[0, 0] = hm[1, 1] = 1.0
+    rng = np.random.default_rng(1)
+    zs = rng.normal(size=(n_updates, 2))
+    for z in zs:
+        kf.predict()
+        kf.update(z, lambda x: hm, lambda x: hm.dot(x))
+
+
+def bench_speed(duration_s: float = 3600.0, out=print, log: Path | None = None) -> None:
+    """Replay speed on one log, every stage in this process, as CPU time (the machine is shared: wall time is
+    printed for the full replay only) and real-time factors:
+
+    * MCAP read: the samples of the log (trial_log.iter_messages, JSON payloads decoded);
+    * decode only: every line to measurements with the stream's decoders, no filter;
+    * full replay: the samples through ``LiveStream.feed`` (the daemon's path: decode, push, fusion, prediction,
+      outputs), with the per-sentence latency;
+    * the filterpy reference: a generic 22-state EKF doing one predict + update per filtered measurement;
+
+    and the ratios. ``log``: the log to replay (default: the bundled 10-minute survey; without it, e.g. in a wheel
+    install, a ``duration_s`` survey is simulated first)."""
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        wall = time.perf_counter()
-        path = simulate(tmp, "speed", ship_name="zeefakkel", trial="survey", duration_s=duration_s, sea_state=4,
-                        seed=5, wind=(10.0, math.radians(240)), current=(0.5, math.radians(45)))
-        out(f"simulated {duration_s:.0f} s survey in {time.perf_counter() - wall:.1f} s")
-        ship, suite = load_ship("zeefakkel"), load_sensor_suite("full")
-        samples = list(raw_samples(path))
+        path = Path(log) if log is not None else BUNDLED_SURVEY
+        if log is None and not path.exists():
+            wall = time.perf_counter()
+            path = simulate(Path(tmp), "speed", ship_name="zeefakkel", trial="survey", duration_s=duration_s,
+                            sea_state=4, seed=5, wind=(10.0, math.radians(240)), current=(0.5, math.radians(45)))
+            out(f"simulated {duration_s:.0f} s survey in {time.perf_counter() - wall:.1f} s")
+        meta = read_metadata(path) if path.suffix == ".mcap" else {}
+        ship = load_ship(meta.get("ship_file", "zeefakkel"))
+        suite = load_sensor_suite(meta.get("sensor_suite", "full"))
+        warm = make_stream(ship, suite, FilterOptions(), datum=metadata_datum(path))
+        for sample in itertools.islice(raw_samples(path), 2000):  # imports, caches and compiled kernels
+            warm.feed(*sample)
+        samples, read_cpu = _cpu(lambda: list(raw_samples(path)))
+        timed = [s[3] for s in samples if s[3] is not None]
+        span = (max(timed) - min(timed)) if timed else duration_s
+        _, decode_cpu = _cpu(_decode_only, samples)
         stream = make_stream(ship, suite, FilterOptions(), datum=metadata_datum(path))
         latencies = np.empty(len(samples))
         wall, cpu = time.perf_counter(), time.process_time()
@@ -268,15 +324,21 @@ def bench_speed(duration_s: float = 3600.0, out=print) -> None:
             t0 = time.perf_counter()
             stream.feed(*sample)
             latencies[i] = time.perf_counter() - t0
-        total, total_cpu = time.perf_counter() - wall, time.process_time() - cpu
         stream.flush()
-        decode, decode_cpu = _decode_only_s(samples)
-        out(f"replay of a {duration_s:.0f} s full-suite trial (decode + filter, one code path with the daemon): "
-            f"{len(samples)} sentences in {total:.1f} s = {len(samples) / total:.0f} sentences/s, "
-            f"{duration_s / total:.0f}x real time (CPU time {total_cpu:.1f} s: {duration_s / total_cpu:.0f}x)")
-        out(f"  split (CPU time): decode {decode_cpu:.2f} s ({decode_cpu / len(samples) * 1e6:.1f} us/sentence, "
-            f"{100 * decode_cpu / total_cpu:.0f} %; alone {duration_s / decode_cpu:.0f}x real time), filter and "
-            f"stream {total_cpu - decode_cpu:.2f} s ({(total_cpu - decode_cpu) / duration_s * 1e3:.2f} ms per trial "
-            f"second, {100 * (total_cpu - decode_cpu) / total_cpu:.0f} %); decode wall time {decode:.2f} s")
+        replay_wall, replay_cpu = time.perf_counter() - wall, time.process_time() - cpu
+        n_filtered = _filtered_count(stream.navigator.health_report())
+        _, reference_cpu = _cpu(_filterpy_reference, n_filtered)
+        lines = stream.counts.lines + stream.counts.json_messages
+        out(f"log {path.name}: {span:.0f} s, {lines} lines, {n_filtered} filtered measurements, {N_STATES} states "
+            f"(CPU time, real-time factor)")
+        for label, seconds in (("MCAP read", read_cpu), ("decode only", decode_cpu), ("full replay", replay_cpu),
+                               ("filterpy EKF reference", reference_cpu),
+                               ("full replay + MCAP read", replay_cpu + read_cpu)):
+            out(f"  {label:24s} {seconds:6.2f} s  {span / seconds:7.0f}x real time")
+        out(f"  full replay wall time {replay_wall:.2f} s; {lines / replay_cpu:.0f} lines/s; "
+            f"{replay_cpu / max(n_filtered, 1) * 1e6:.0f} us per filtered measurement "
+            f"(reference {reference_cpu / max(n_filtered, 1) * 1e6:.0f} us)")
+        out(f"  ratios: full replay / filterpy reference {replay_cpu / reference_cpu:.2f}x; decode / full replay "
+            f"{100 * decode_cpu / replay_cpu:.0f} %; MCAP read / full replay {100 * read_cpu / replay_cpu:.0f} %")
         out(f"  per-sentence latency (decode, push, fuse up to the horizon): p50 {np.percentile(latencies, 50) * 1e6:.0f} us,"
             f" p99 {np.percentile(latencies, 99) * 1e6:.0f} us, max {latencies.max() * 1e3:.1f} ms")
