@@ -119,7 +119,7 @@ def raw_samples(path: Path) -> Iterator[tuple[str, str, str, float | None]]:
     MCAP: ``/nmea/<source>`` lines and ``/json/<source>`` messages (the recorder's), at their log
     time. Text: one sample per line, no source and no arrival time."""
     if path.suffix == ".mcap":
-        for msg in iter_messages(path, topics=None):
+        for msg in iter_messages(path, prefixes=(NMEA_TOPIC_PREFIX, JSON_TOPIC_PREFIX)):
             if msg.topic.startswith(NMEA_TOPIC_PREFIX):
                 yield NMEA, msg.data.get("source", msg.topic[len(NMEA_TOPIC_PREFIX):]), msg.data.get("line", ""), \
                     msg.log_time_s

@@ -20,6 +20,7 @@ chunk, in log-time order, and reports the damage with a :class:`TrialLogRecovery
 
 from __future__ import annotations
 
+import bisect
 import io
 import json
 import math
@@ -35,8 +36,10 @@ import numpy as np
 import zstandard
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
+from mcap.data_stream import ReadDataStream
 from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.stream_reader import CRCValidationError
+from mcap.records import Chunk
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
@@ -267,9 +270,18 @@ def _open_checked(f: BinaryIO, path: str | Path) -> str | None:
     return problem
 
 
+_RAW_DECODE = json.JSONDecoder().raw_decode
+
+
 def _decode(topic: str, log_time_ns: int, publish_time_ns: int, data: bytes) -> LogMessage:
     try:
-        payload = json.loads(data)
+        text = data.decode()  # JSON is UTF-8 (RFC 8259): json.loads would first guess the encoding
+        try:
+            payload, end = _RAW_DECODE(text)
+        except json.JSONDecodeError:
+            end = -1
+        if end != len(text):
+            payload = json.loads(text)  # whitespace around the value, or trailing data: json.loads decides
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise CorruptTrialLogError(f"undecodable JSON payload on {topic}") from err
     return LogMessage(topic, log_time_ns / 1e9, publish_time_ns / 1e9, payload)
@@ -292,8 +304,15 @@ def _recover(f: BinaryIO, path: str | Path, reason: str,
     return recovered
 
 
-def iter_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[LogMessage]:
-    """Decoded messages of a trial log in log-time order (MCAP seeking reader, CRCs validated).
+def iter_messages(path: str | Path, topics: Iterable[str] | None = None,
+                  prefixes: tuple[str, ...] | None = None) -> Iterator[LogMessage]:
+    """Decoded messages of a trial log in log-time order (CRCs validated); ``topics`` and ``prefixes`` (topic
+    beginnings) select them (None: all).
+
+    The chunks are read in file order and merged by log time: a message is yielded once no chunk still to be
+    read starts before it, so the order is the mcap reader's log-time merge, (log time, chunk offset, position in
+    the chunk), without its per-message heap, and a file written nearly in log-time order (arrival times a
+    little behind the measurement order) holds about one chunk in memory.
 
     A truncated or unfinished file yields the messages of its complete chunks, sorted by log
     time, after a TrialLogRecoveryWarning. A file failing a CRC raises CorruptTrialLogError.
@@ -305,13 +324,73 @@ def iter_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iter
             if problem is not None:
                 recovered = _recover(f, path, problem, topic_list)
                 recovered.sort(key=lambda item: item[:2])
-                yield from (message for _, _, message in recovered)
+                yield from (message for _, _, message in recovered
+                            if prefixes is None or message.topic.startswith(prefixes))
                 return
             reader = SeekingReader(f, validate_crcs=True)
+            summary = reader.get_summary()
+            if summary is not None and summary.chunk_indexes:
+                wanted = {channel_id: channel.topic for channel_id, channel in summary.channels.items()
+                          if (topic_list is None or channel.topic in topic_list)
+                          and (prefixes is None or channel.topic.startswith(prefixes))}
+                for log_time, publish_time, topic, data in _merged_chunks(f, summary.chunk_indexes, wanted, path):
+                    yield _decode(topic, log_time, publish_time, data)
+                return
             for _, channel, message in reader.iter_messages(topics=topic_list, log_time_order=True):
-                yield _decode(channel.topic, message.log_time, message.publish_time, message.data)
+                if prefixes is None or channel.topic.startswith(prefixes):
+                    yield _decode(channel.topic, message.log_time, message.publish_time, message.data)
         except (CRCValidationError, zstandard.ZstdError) as err:
             raise CorruptTrialLogError(f"{path}: {err}") from err
+
+
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _merged_chunks(f: BinaryIO, chunk_indexes, wanted: Mapping[int, str],
+                   path: str | Path) -> Iterator[tuple[int, int, str, bytes]]:
+    """The messages of every chunk in (log time, chunk offset, position) order (iter_messages)."""
+    chunks = sorted(chunk_indexes, key=lambda c: c.chunk_start_offset)
+    later_start = [math.inf] * (len(chunks) + 1)  # the earliest start of the chunks after each one
+    for i in range(len(chunks) - 1, -1, -1):
+        later_start[i] = min(later_start[i + 1], chunks[i].message_start_time)
+    buffer: list[tuple[int, int, str, bytes]] = []
+    for i, chunk_index in enumerate(chunks):
+        buffer.extend(_chunk_messages(f, chunk_index, wanted, path))
+        buffer.sort(key=_log_time)  # stable: file order among equal times; nearly sorted input is linear
+        ready = bisect.bisect_right(buffer, later_start[i + 1], key=_log_time)
+        yield from buffer[:ready]
+        del buffer[:ready]
+
+
+def _log_time(message: tuple) -> int:
+    return message[0]
+
+
+def _chunk_messages(f: BinaryIO, chunk_index, wanted: Mapping[int, str],
+                    path: str | Path) -> list[tuple[int, int, str, bytes]]:
+    """(log time ns, publish time ns, topic, payload) of the messages of one chunk on the ``wanted`` channels
+    (id -> topic), in file order. The chunk's CRC is checked (mcap's own chunk reader); its records are split
+    with struct (MCAP record: opcode u8, length u64, body; a message's body: channel u16, sequence u32, log and
+    publish time u64, data), a tenth of the cost of mcap's record objects."""
+    f.seek(chunk_index.chunk_start_offset + _RECORD_HEAD.size)
+    chunk = Chunk.read(ReadDataStream(f))
+    stream, length = get_chunk_data_stream(chunk, validate_crc=True)  # decompressed, CRC checked
+    data = stream.read(length)
+    messages, position, end = [], 0, len(data)
+    message_opcode, head, body_head = Opcode.MESSAGE, _RECORD_HEAD, _MESSAGE_HEAD
+    while position < end:
+        opcode, length = head.unpack_from(data, position)
+        body = position + head.size
+        position = body + length
+        if opcode == message_opcode:
+            channel_id, _, log_time, publish_time = body_head.unpack_from(data, body)
+            topic = wanted.get(channel_id)
+            if topic is not None:
+                messages.append((log_time, publish_time, topic, data[body + body_head.size:position]))
+    if position != end:
+        raise CorruptTrialLogError(f"{path}: records overrun the chunk at offset {chunk_index.chunk_start_offset}")
+    return messages
 
 
 def read_metadata(path: str | Path) -> dict[str, str]:
