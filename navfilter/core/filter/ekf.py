@@ -21,10 +21,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import lapack
 from scipy.special import chdtri
 
 from navfilter.core.angles import wrap_pi
+
+from . import kernels
 
 
 @dataclass(frozen=True)
@@ -49,14 +50,6 @@ def _eye(n: int) -> np.ndarray:
     eye = np.eye(n)
     eye.flags.writeable = False
     return eye
-
-
-@lru_cache(maxsize=64)
-def _rows(states: tuple) -> np.ndarray:
-    """Index array of a tuple of state indices, built once per tuple; read only."""
-    rows = np.array(states, dtype=np.intp)
-    rows.flags.writeable = False
-    return rows
 
 
 def chi2_gate(dof: int, probability: float) -> float:
@@ -88,9 +81,12 @@ def predict_covariance(p: np.ndarray, f: np.ndarray, q: np.ndarray) -> np.ndarra
     return 0.5 * (p + p.T)
 
 
+_REASONS = {kernels.SINGULAR: "singular", kernels.GATED: "gate", kernels.NON_FINITE: "non_finite"}
+
+
 def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.ndarray, r: np.ndarray,
            angle_rows=(), gate: float | None = None, frozen=()):
-    """Gated EKF update in Joseph form: P = (I - K H) P (I - K H)^T + K R K^T.
+    """Gated EKF update in Joseph form: P = (I - K H) P (I - K H)^T + K R K^T (kernels.joseph_update).
 
     ``frozen`` states get no correction (their rows of K are zeroed: a Schmidt-Kalman "consider"
     update; the Joseph form keeps P exact for that gain). Returns (x, P, Innovation); a rejected
@@ -99,31 +95,22 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
     y = np.asarray(z, float) - np.asarray(h, float)
     for i in angle_rows:
         y[i] = wrap_pi(float(y[i]))
-    if not (all_finite(y) and all_finite(hm) and all_finite(r)):
-        return x, p, Innovation(False, "non_finite", float("nan"), len(y), tuple(map(float, y)))
-    pht = p.dot(hm.T)
-    s = hm.dot(pht) + r
-    # S must be positive definite (Cholesky succeeds); m <= 3: the explicit inverse is cheapest and exact
-    # enough. m = 1 is the common case: S > 0 is the Cholesky test and 1/S is what LAPACK's inverse gives.
-    if len(y) == 1:
-        positive, s_inv = s[0, 0] > 0.0, None
-        if positive:
-            s_inv = np.array([[1.0 / s[0, 0]]])
-    else:
-        positive = lapack.dpotrf(s, lower=1)[1] == 0
-        s_inv = np.linalg.inv(s) if positive else None
-    if not positive:
-        return x, p, Innovation(False, "singular", float("nan"), len(y), tuple(map(float, y)))
-    nis = float(y.dot(s_inv).dot(y))
-    if gate is not None and nis > gate:
-        return x, p, Innovation(False, "gate", nis, len(y), tuple(map(float, y)))
-    k = pht.dot(s_inv)  # K = P H^T S^-1
-    if len(frozen):
-        k[_rows(tuple(frozen)), :] = 0.0
-    x = x + k.dot(y)
-    i_kh = _eye(len(x)) - k.dot(hm)
-    p = i_kh.dot(p).dot(i_kh.T) + k.dot(r).dot(k.T)
-    return x, 0.5 * (p + p.T), Innovation(True, "", nis, len(y), tuple(map(float, y)))
+    x_new, p_new, nis, status = kernels.joseph_update(
+        x, p, y, np.ascontiguousarray(hm, dtype=float), np.ascontiguousarray(r, dtype=float),
+        _frozen_mask(len(x), tuple(frozen)), math.inf if gate is None else float(gate))
+    innovation = tuple(y.tolist())
+    if status != kernels.ACCEPTED:
+        return x, p, Innovation(False, _REASONS[status], float(nis), len(y), innovation)
+    return x_new, p_new, Innovation(True, "", float(nis), len(y), innovation)
+
+
+@lru_cache(maxsize=64)
+def _frozen_mask(n: int, states: tuple) -> np.ndarray:
+    """Boolean mask of n states, True at ``states``; built once per tuple, read only."""
+    mask = np.zeros(n, dtype=np.bool_)
+    mask[list(states)] = True
+    mask.flags.writeable = False
+    return mask
 
 
 def bound_covariance(p: np.ndarray, floor: np.ndarray, ceiling: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from navfilter.core.ship.inoue import ShipInput
 from navfilter.core.ship.params import ShipParams
 
 from . import wind_input as _wind
-from .ekf import predict_covariance, van_loan_discretise
+from . import kernels
 from .state import N_STATES, SHIP_BLOCK, Inputs, S
 
 
@@ -238,8 +238,8 @@ class ProcessModel:
         return x + dt * k2, k1
 
     def propagate_covariance(self, x: np.ndarray, p: np.ndarray, inputs: Inputs, model_based: bool, dt: float):
-        """P(t + dt) = F P F^T + Q with F, Q from A at x (Van Loan), for the accumulated interval dt."""
+        """P(t + dt) = F P F^T + Q with F, Q from A at x (the Van Loan series of ekf.van_loan_discretise), for the
+        accumulated interval dt (kernels.predict_covariance)."""
         _, a = self.derivative(x, inputs, model_based, with_jacobian=True)
-        f, q = van_loan_discretise(a, self.spectral_densities(model_based, inputs), dt)
-        return predict_covariance(p, f, q)
+        return kernels.predict_covariance(p, a, self.spectral_densities(model_based, inputs), float(dt))
 
