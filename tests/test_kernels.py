@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from navfilter.core.filter import ekf, kernels
+from navfilter.core.filter.state import N_STATES, Inputs, S
 
 
 def sparse_jacobian(rng, n=22, nonzeros=50):
@@ -82,3 +83,77 @@ def test_joseph_update_refuses_what_the_reference_cannot_use(rng):
     out = kernels.joseph_update(x, p, y, hm, np.eye(2), no_frozen, nis * 0.999)
     assert out[3] == kernels.GATED and out[2] == pytest.approx(nis, rel=1e-12) and out[1] is p
     assert kernels.joseph_update(x, p, y, hm, np.eye(2), no_frozen, nis * 1.001)[3] == kernels.ACCEPTED
+
+
+def reference_derivative(model, x, inputs, model_based, with_jacobian):
+    """The filter's f(x) and A assembled from inoue.derivative_terms / inoue.jacobians, gyrocompass and
+    wind_input in plain Python and numpy (the model's layout before its kernel)."""
+    from navfilter.core.filter import wind_input
+    from navfilter.core.sensors import gyrocompass
+    from navfilter.core.ship import inoue
+    from navfilter.core.ship.inoue import ShipInput
+
+    xs = x.tolist()
+    heading, u, v, r = xs[S.HEADING], xs[S.U], xs[S.V], xs[S.R]
+    ch, sh = math.cos(heading), math.sin(heading)
+    dx = np.zeros(N_STATES)
+    a = model._fixed_jacobian(model_based).copy()
+    if model_based:
+        ship_x = (xs[0], xs[1], heading, u, v, r, inputs.roll_lf_rad, 0.0)
+        ship_u = model.ship_inputs(xs, inputs)
+        current = (xs[S.CURRENT_N], xs[S.CURRENT_E])
+        tau, wind_jac = (wind_input.wind_load(model.ship, xs, inputs, True) if inputs.wind_active
+                         else ((0.0, 0.0, 0.0), np.zeros((3, 5))))
+        dx[:6] = inoue.derivative_terms(model.ship, ship_x, ship_u, current, tau)[:6]
+        dx[S.U:S.R + 1] += x[S.FORCE_U:S.FORCE_R + 1]
+        jx, ju = inoue.jacobians(model.ship, ship_x, ship_u, current)
+        a[:6, :6] = jx[:6, :6]
+        a[:6, S.RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
+        a[S.U:S.R + 1, S.HEADING:S.V + 1] += wind_jac[:, :3]
+        a[S.U:S.R + 1, S.CURRENT_N:S.CURRENT_E + 1] += wind_jac[:, 3:]
+    else:
+        dx[S.NORTH] = u * ch - v * sh + xs[S.CURRENT_N]
+        dx[S.EAST] = u * sh + v * ch + xs[S.CURRENT_E]
+        dx[S.HEADING] = r
+        a[S.NORTH, S.HEADING], a[S.NORTH, S.U], a[S.NORTH, S.V] = -u * sh - v * ch, ch, -sh
+        a[S.EAST, S.HEADING], a[S.EAST, S.U], a[S.EAST, S.V] = u * ch - v * sh, sh, ch
+    noise = model.noise
+    dx[S.CURRENT_N:S.CURRENT_E + 1] = -x[S.CURRENT_N:S.CURRENT_E + 1] / noise.current_tau_s
+    dx[S.GPS_BIAS_N:S.GPS_BIAS_E + 1] = -model.gps_inv_tau * x[S.GPS_BIAS_N:S.GPS_BIAS_E + 1]
+    v_north = u * ch - v * sh + xs[S.CURRENT_N]
+    dx[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1] = model.loop @ x[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1]
+    dx[S.GYRO_LOOP_RATE] += model.loop_drive * gyrocompass.steady_speed_error_rad(v_north, model.lat_rad)
+    dx[S.FORCE_U:S.FORCE_R + 1] = -x[S.FORCE_U:S.FORCE_R + 1] / noise.force_tau_s
+    w0, zeta = noise.wave_yaw_omega_rad_s, noise.wave_yaw_damping
+    dx[S.WAVE_YAW], dx[S.WAVE_YAW_RATE] = x[S.WAVE_YAW_RATE], -w0 * w0 * x[S.WAVE_YAW] - 2 * zeta * w0 * x[S.WAVE_YAW_RATE]
+    g = model.loop_drive * gyrocompass.speed_error_gradient(v_north, model.lat_rad)
+    a[S.GYRO_LOOP_RATE, S.HEADING] = g * (-u * sh - v * ch)
+    a[S.GYRO_LOOP_RATE, S.U], a[S.GYRO_LOOP_RATE, S.V], a[S.GYRO_LOOP_RATE, S.CURRENT_N] = g * ch, -g * sh, g
+    return dx, (a if with_jacobian else None)
+
+
+@pytest.mark.parametrize("ship_name", ["zeefakkel", "mariner"])
+@pytest.mark.parametrize("model_based, wind", [(True, False), (True, True), (False, False), (False, True)])
+def test_process_model_kernel_equals_the_ship_model_reference(ships, rng, ship_name, model_based, wind):
+    from navfilter.config import load_sensor_suite
+    from navfilter.core.filter.model import ProcessModel, ProcessNoise
+
+    model = ProcessModel(ships[ship_name], load_sensor_suite("full"), ProcessNoise(), math.radians(52.0))
+    for _ in range(25):
+        x = np.zeros(N_STATES)
+        x[S.NORTH:S.EAST + 1] = rng.uniform(-500, 500, 2)
+        x[S.HEADING], x[S.U], x[S.V], x[S.R] = rng.uniform(-3, 3), rng.uniform(-1, 9), rng.uniform(-1, 1), \
+            rng.uniform(-0.06, 0.06)
+        x[S.CURRENT_N:] = rng.normal(0, 0.05, N_STATES - S.CURRENT_N)
+        wind_ne = rng.uniform(-12, 12, 2)
+        inputs = Inputs(rudder_rad=rng.uniform(-0.6, 0.6), rps=rng.uniform(-2, 4), pitch_ratio=rng.uniform(0, 1),
+                        torque_nm=rng.uniform(0, 5e4), roll_lf_rad=rng.normal(0, 0.05), wind_n_mps=wind_ne[0],
+                        wind_e_mps=wind_ne[1], wind_active=wind)
+        for jacobian in (False, True):
+            dx, a = model.derivative(x, inputs, model_based, jacobian)
+            dx_ref, a_ref = reference_derivative(model, x, inputs, model_based, jacobian)
+            assert np.allclose(dx, dx_ref, rtol=1e-13, atol=1e-15)
+            if jacobian:
+                assert np.allclose(a, a_ref, rtol=1e-12, atol=1e-15)
+            else:
+                assert a is None

@@ -31,13 +31,17 @@ import numpy as np
 
 from navfilter.core.sensors import gnss, gyrocompass
 from navfilter.core.sensors.suite import SensorSuite
-from navfilter.core.ship import inoue
-from navfilter.core.ship.inoue import ShipInput
 from navfilter.core.ship.params import ShipParams
 
 from . import wind_input as _wind
-from . import kernels
-from .state import N_STATES, SHIP_BLOCK, Inputs, S
+from navfilter.core.geodesy import EARTH_RADIUS_M, EARTH_RATE_RAD_S
+
+from . import kernels, model_kernel
+from .state import N_STATES, Inputs, S
+
+_NO_LOAD = (0.0, 0.0, 0.0)
+_NO_LOAD_JACOBIAN = np.zeros((3, 5))
+_NO_LOAD_JACOBIAN.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,6 @@ class ProcessModel:
 
     def __init__(self, ship: ShipParams, suite: SensorSuite, noise: ProcessNoise, datum_lat_rad: float):
         self.ship, self.suite, self.noise = ship, suite, noise
-        self.lat_rad = datum_lat_rad
         gps = suite.gps
         self.gps_inv_tau, self.gps_q = gnss.bias_process(gps) if gps else (1.0 / 300.0, 2.0 * 1.5**2 / 300.0)
         gyro = suite.gyrocompass
@@ -110,6 +113,8 @@ class ProcessModel:
         w0 = noise.wave_yaw_omega_rad_s
         self._wave_yaw_gains = (-w0 * w0, 2.0 * noise.wave_yaw_damping * w0)  # r_w' = g0 psi_w - g1 r_w
         self._a_fixed = {flag: self._fixed_jacobian(flag) for flag in (True, False)}
+        self._ship_vector = model_kernel.ship_vector(ship)
+        self.lat_rad = datum_lat_rad
 
     def _spectral_densities(self, model_based: bool, wind: bool = False) -> np.ndarray:
         n = self.noise
@@ -168,68 +173,40 @@ class ProcessModel:
         return (inputs.rudder_rad - x[S.RUDDER_OFFSET], inputs.rps or 0.0, inputs.pitch_ratio or 0.0,
                 inputs.torque_nm or 0.0)
 
-    def derivative(self, x: np.ndarray, inputs: Inputs, model_based: bool, with_jacobian: bool = False):
-        """dx/dt (and A) of the filter state.
+    @property
+    def lat_rad(self) -> float:
+        return self._lat_rad
 
-        Written on Python floats (``x.tolist()``): numpy scalar arithmetic costs several times more,
-        and the operations are the same IEEE ones, so the result is the same to the bit."""
-        xs = x.tolist()
-        heading, u, v, r = xs[S.HEADING], xs[S.U], xs[S.V], xs[S.R]
-        current_n, current_e = xs[S.CURRENT_N], xs[S.CURRENT_E]
-        ch, sh = math.cos(heading), math.sin(heading)
+    @lat_rad.setter
+    def lat_rad(self, value: float) -> None:
+        """The working datum's latitude (the navigator moves it with the datum): the gyrocompass's R_e Omega
+        cos(lat) of the kernel's constants follows it."""
+        self._lat_rad = value
+        consts = np.array([EARTH_RADIUS_M * EARTH_RATE_RAD_S * math.cos(value), *self.loop.ravel().tolist(),
+                           self.loop_drive, self._inv_tau_c, self._inv_tau_f, self.gps_inv_tau,
+                           *self._wave_yaw_gains])
+        assert len(consts) == len(model_kernel.CONST_FIELDS)
+        consts.flags.writeable = False
+        self._consts = consts
+
+    def derivative(self, x: np.ndarray, inputs: Inputs, model_based: bool, with_jacobian: bool = False):
+        """dx/dt (and A, else None) of the filter state: model_kernel.filter_derivative (the ship part is
+        inoue.derivative_terms / inoue.jacobians; the anemometer's wind load, when active, is wind_input's)."""
+        tau, wind_jac = _NO_LOAD, _NO_LOAD_JACOBIAN
         if model_based:
-            ship_x = (xs[0], xs[1], heading, u, v, r, inputs.roll_lf_rad, 0.0)
-            ship_u = self.ship_inputs(xs, inputs)
-            current = (current_n, current_e)
             if inputs.wind_active:  # the anemometer's wind load as the external load (wind_input)
-                tau, wind_jac = _wind.wind_load(self.ship, xs, inputs, with_jacobian)
-                d_north, d_east, d_heading, du, dv, dr, _, _ = inoue.derivative_terms(self.ship, ship_x, ship_u,
-                                                                                      current, tau)
-            else:
-                d_north, d_east, d_heading, du, dv, dr, _, _ = inoue.derivative_terms(self.ship, ship_x, ship_u,
-                                                                                      current)
-            du += xs[S.FORCE_U]
-            dv += xs[S.FORCE_V]
-            dr += xs[S.FORCE_R]
+                tau, jac = _wind.wind_load(self.ship, x.tolist(), inputs, with_jacobian)
+                if jac is not None:
+                    jac.flags.writeable = False  # one compiled signature: the kernel only reads it
+                    wind_jac = jac
+            rudder, rps, pitch, torque = (inputs.rudder_rad, inputs.rps or 0.0, inputs.pitch_ratio or 0.0,
+                                          inputs.torque_nm or 0.0)
         else:
-            d_north = u * ch - v * sh + current_n
-            d_east = u * sh + v * ch + current_e
-            d_heading, du, dv, dr = r, 0.0, 0.0, 0.0
-        inv_tau_c, inv_tau_f = self._inv_tau_c, self._inv_tau_f
-        # gyrocompass loop driven by the steady speed error of the northward ground speed
-        v_north = u * ch - v * sh + current_n
-        e_ss = gyrocompass.steady_speed_error_rad(v_north, self.lat_rad)
-        loop, loop_rate_dot = self.loop.dot(x[S.GYRO_LOOP:S.GYRO_LOOP_RATE + 1]).tolist()  # .dot, not @ (ekf)
-        dx = [0.0] * N_STATES  # the calibration states are random constants
-        dx[S.NORTH], dx[S.EAST], dx[S.HEADING], dx[S.U], dx[S.V], dx[S.R] = d_north, d_east, d_heading, du, dv, dr
-        dx[S.CURRENT_N], dx[S.CURRENT_E] = -inv_tau_c * current_n, -inv_tau_c * current_e
-        dx[S.GPS_BIAS_N], dx[S.GPS_BIAS_E] = -self.gps_inv_tau * xs[S.GPS_BIAS_N], -self.gps_inv_tau * xs[S.GPS_BIAS_E]
-        dx[S.GYRO_LOOP], dx[S.GYRO_LOOP_RATE] = loop, loop_rate_dot + self.loop_drive * e_ss
-        for i in (S.FORCE_U, S.FORCE_V, S.FORCE_R):
-            dx[i] = -inv_tau_f * xs[i]
-        dx[S.WAVE_YAW], dx[S.WAVE_YAW_RATE] = xs[S.WAVE_YAW_RATE], self.wave_yaw_acceleration(xs)
-        dx = np.array(dx)
-        if not with_jacobian:
-            return dx, None
-        a = self._a_fixed[model_based].copy()
-        if model_based:
-            jx, ju = inoue.jacobians(self.ship, ship_x, ship_u, current)
-            a[:SHIP_BLOCK, :SHIP_BLOCK] = jx[:SHIP_BLOCK, :SHIP_BLOCK]
-            a[:6, S.RUDDER_OFFSET] = -ju[:6, ShipInput.RUDDER]
-            if inputs.wind_active:
-                a[S.U:S.R + 1, S.HEADING:S.V + 1] += wind_jac[:, :3]  # columns psi, u, v (wind_input.LOAD_COLUMNS)
-                a[S.U:S.R + 1, S.CURRENT_N:S.CURRENT_E + 1] += wind_jac[:, 3:]
-        else:
-            a[S.NORTH, S.HEADING] = -u * sh - v * ch
-            a[S.NORTH, S.U], a[S.NORTH, S.V] = ch, -sh
-            a[S.EAST, S.HEADING] = u * ch - v * sh
-            a[S.EAST, S.U], a[S.EAST, S.V] = sh, ch
-        g = self.loop_drive * gyrocompass.speed_error_gradient(v_north, self.lat_rad)
-        a[S.GYRO_LOOP_RATE, S.HEADING] = g * (-u * sh - v * ch)
-        a[S.GYRO_LOOP_RATE, S.U] = g * ch
-        a[S.GYRO_LOOP_RATE, S.V] = -g * sh
-        a[S.GYRO_LOOP_RATE, S.CURRENT_N] = g
-        return dx, a
+            rudder, rps, pitch, torque = 0.0, 0.0, 0.0, 0.0
+        dx, a = model_kernel.filter_derivative(self._ship_vector, self._consts, self._a_fixed[model_based], x,
+                                               model_based, with_jacobian, float(rudder), float(rps), float(pitch),
+                                               float(torque), float(inputs.roll_lf_rad), tau, wind_jac)
+        return dx, (a if with_jacobian else None)
 
     def step_mean(self, x: np.ndarray, inputs: Inputs, model_based: bool, dt: float):
         """x(t + dt) by the midpoint rule (RK2) on f; also returns f(x) at the start (for the VRU filter)."""
