@@ -103,14 +103,12 @@ def _ship_jacobian(sp, a, u, v, r, phi, delta, rps, pitch, torque):
     speed = math.sqrt(u * u + v * v + sp[_FLOOR] ** 2.0)
     gs_u, gs_v = u / speed, v / speed
     wake = sp[_WAKE]
-    if sp[_MODEL_ONE] == 1.0:
+    if sp[_MODEL_ONE] == 1.0:  # X_P and its gradient in u (the input columns other than delta are not needed)
         x_p = sp[_CU5] * rps * abs(rps) + sp[_CU6] * (1.0 - wake) * u * abs(rps)
-        gxp0, gxp1 = sp[_CU6] * (1.0 - wake) * abs(rps), 2.0 * sp[_CU5] * abs(rps) + sp[_CU6] * (1.0 - wake) * u * _sign(rps)
-        gxp2, gxp3 = 0.0, 0.0
+        gxp0 = sp[_CU6] * (1.0 - wake) * abs(rps)
     else:
-        c_pitch = sp[_CU5] + sp[_CU6] * pitch + sp[_CU7] * pitch * pitch
-        x_p = c_pitch * torque
-        gxp0, gxp1, gxp2, gxp3 = 0.0, 0.0, (sp[_CU6] + 2.0 * sp[_CU7] * pitch) * torque, c_pitch
+        x_p = (sp[_CU5] + sp[_CU6] * pitch + sp[_CU7] * pitch * pitch) * torque
+        gxp0 = 0.0
     k_thrust = sp[_MX] / ((1.0 - sp[_THRUST_DED]) * sp[_COUNT])
     thrust = k_thrust * x_p
     gth0 = k_thrust * gxp0 if thrust > 0.0 else 0.0
