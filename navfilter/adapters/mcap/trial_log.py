@@ -103,9 +103,13 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"), default=_json_default)
+"""One encoder for every message (json.dumps with options builds a new one per call); it holds no state."""
+
+
 def _encode_json(obj: Any) -> bytes:
     """Strict JSON (RFC 8259: no NaN/Infinity) as compact UTF-8 bytes."""
-    return json.dumps(obj, allow_nan=False, separators=(",", ":"), default=_json_default).encode()
+    return _ENCODER.encode(obj).encode()
 
 
 class TrialLogWriter:

@@ -17,11 +17,23 @@ import math
 import numpy as np
 from numba import njit
 
+
+
+def compiled(function):
+    """numba.njit with the on-disk cache, or without it when no cache directory is writable (numba's locators:
+    NUMBA_CACHE_DIR, the source's __pycache__, the per-user cache; with none it refuses ``cache=True``): the
+    kernels then compile on each start, ~10 s, and work the same."""
+    try:
+        return njit(cache=True)(function)
+    except RuntimeError:
+        return njit(function)
+
+
 ACCEPTED, SINGULAR, GATED, NON_FINITE = 0, 1, 2, 3
 """Status codes of :func:`joseph_update` (ekf.update maps them to its reason strings)."""
 
 
-@njit(cache=True)
+@compiled
 def _sparse(a):
     """(rows, cols, values) of the non-zero entries of a, row by row."""
     n = a.shape[0]
@@ -42,7 +54,7 @@ def _sparse(a):
     return rows, cols, values
 
 
-@njit(cache=True)
+@compiled
 def _sparse_dot(rows, cols, values, b):
     """A b for A given by its non-zeros (n x n) and a dense n x m b."""
     out = np.zeros((b.shape[0], b.shape[1]))
@@ -53,7 +65,7 @@ def _sparse_dot(rows, cols, values, b):
     return out
 
 
-@njit(cache=True)
+@compiled
 def predict_covariance(p, a, qc, dt):
     """P(t + dt) = F P F^T + Q with the second-order Van Loan series of ekf.van_loan_discretise:
 
@@ -87,7 +99,7 @@ def predict_covariance(p, a, qc, dt):
     return out
 
 
-@njit(cache=True)
+@compiled
 def _all_finite(a):
     for v in a.ravel():
         if not math.isfinite(v):
@@ -95,7 +107,7 @@ def _all_finite(a):
     return True
 
 
-@njit(cache=True)
+@compiled
 def joseph_update(x, p, y, hm, r, frozen, gate):
     """Gated EKF update in Joseph form (ekf.update): returns (x, P, NIS, status).
 

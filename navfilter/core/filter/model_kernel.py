@@ -5,7 +5,7 @@ place of ~200 Python float operations and three function layers. The ship part i
 of ``navfilter.core.ship.inoue`` (``derivative_terms`` and ``jacobians``: the simulator's reference, which
 this kernel follows expression by expression; tests/test_kernels.py compares the two); the filter's own
 states (current, GPS bias, gyrocompass loop, forces, wave yaw) are assembled as in ``ProcessModel``.
-Compiled like ``kernels``: ``cache=True``, no fastmath, no parallel (deterministic IEEE arithmetic).
+Compiled like ``kernels`` (``kernels.compiled``: cached, no fastmath, no parallel: deterministic IEEE arithmetic).
 
 The ship's coefficients travel as one float array (:func:`ship_vector`, layout ``SHIP_FIELDS``), the
 filter's constants as another (``CONST_FIELDS``, ProcessModel builds it).
@@ -16,10 +16,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from navfilter.core.ship.params import ShipParams
 
+from .kernels import compiled
 from .state import S
 
 SHIP_FIELDS = tuple(("hull", name) for name in (
@@ -62,12 +62,12 @@ assert (_N, _E, _PSI, _U, _V, _R, _CN, _CE, _BN, _BE, _LOOP, _LOOP_RATE, _RUDDER
     S.GYRO_LOOP_RATE, S.RUDDER_OFFSET, S.FORCE_U, S.FORCE_V, S.FORCE_R, S.WAVE_YAW, S.WAVE_YAW_RATE), "state.S moved"
 
 
-@njit(cache=True)
+@compiled
 def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True)
+@compiled
 def _ship_rates(sp, u, v, r, phi, delta, rps, pitch, torque, tau_x, tau_y, tau_n):
     """(du, dv, dr) of inoue.derivative_terms."""
     speed = math.sqrt(u * u + v * v + sp[_FLOOR] ** 2.0)
@@ -96,7 +96,7 @@ def _ship_rates(sp, u, v, r, phi, delta, rps, pitch, torque, tau_x, tau_y, tau_n
     return du, dv, dr
 
 
-@njit(cache=True)
+@compiled
 def _ship_jacobian(sp, a, u, v, r, phi, delta, rps, pitch, torque):
     """Rows u, v, r of inoue.jacobians over the columns u, v, r into a[3:6, 3:6], and -d/d(delta) into a[3:6, 16]
     (the rudder offset enters as delta = rudder - offset)."""
@@ -166,7 +166,7 @@ def _ship_jacobian(sp, a, u, v, r, phi, delta, rps, pitch, torque):
     a[_R, _RUDDER_OFFSET] = -(cr9 * (gf_d * cd - f_r * sd))
 
 
-@njit(cache=True)
+@compiled
 def filter_derivative(sp, c, a_fixed, x, model_based, with_jacobian, rudder, rps, pitch, torque, roll,
                       tau, wind_jac):
     """(dx/dt, A) of the filter state (ProcessModel.derivative); A is 0 x 0 without ``with_jacobian``.
