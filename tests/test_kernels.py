@@ -125,7 +125,8 @@ def reference_derivative(model, x, inputs, model_based, with_jacobian):
     dx[S.GYRO_LOOP_RATE] += model.loop_drive * gyrocompass.steady_speed_error_rad(v_north, model.lat_rad)
     dx[S.FORCE_U:S.FORCE_R + 1] = -x[S.FORCE_U:S.FORCE_R + 1] / noise.force_tau_s
     w0, zeta = noise.wave_yaw_omega_rad_s, noise.wave_yaw_damping
-    dx[S.WAVE_YAW], dx[S.WAVE_YAW_RATE] = x[S.WAVE_YAW_RATE], -w0 * w0 * x[S.WAVE_YAW] - 2 * zeta * w0 * x[S.WAVE_YAW_RATE]
+    dx[S.WAVE_YAW] = x[S.WAVE_YAW_RATE]
+    dx[S.WAVE_YAW_RATE] = -w0 * w0 * x[S.WAVE_YAW] - 2 * zeta * w0 * x[S.WAVE_YAW_RATE]
     g = model.loop_drive * gyrocompass.speed_error_gradient(v_north, model.lat_rad)
     a[S.GYRO_LOOP_RATE, S.HEADING] = g * (-u * sh - v * ch)
     a[S.GYRO_LOOP_RATE, S.U], a[S.GYRO_LOOP_RATE, S.V], a[S.GYRO_LOOP_RATE, S.CURRENT_N] = g * ch, -g * sh, g
@@ -157,3 +158,18 @@ def test_process_model_kernel_equals_the_ship_model_reference(ships, rng, ship_n
                 assert np.allclose(a, a_ref, rtol=1e-12, atol=1e-15)
             else:
                 assert a is None
+
+
+def test_kernels_compile_without_a_writable_cache(monkeypatch):
+    """numba refuses cache=True when no cache directory is writable (RuntimeError at decoration): the kernels
+    are then compiled uncached instead of failing the import."""
+    import numba
+
+    def njit(*args, **options):
+        if options.get("cache"):
+            raise RuntimeError("cannot cache function 'f': no locator available for file 'kernels.py'")
+        return numba.njit(*args, **options)
+
+    monkeypatch.setattr(kernels, "njit", njit)
+    twice = kernels.compiled(lambda v: 2.0 * v)
+    assert twice(1.5) == 3.0

@@ -9,9 +9,10 @@ filterpy (Labbe) is the oracle in tests: its ``ExtendedKalmanFilter.update`` com
 x and P; it has no gating, angle wrapping, Joseph form or variable time steps, so the filter
 owns these steps (README: "filterpy").
 
-Products are written ``a.dot(b)``, not ``a @ b``: the same BLAS calls with the same results, without
-the matmul ufunc's dispatch, which on these 22 x 22 and 22 x m arrays costs about as much as the
-product itself (0.3-1 us per call).
+The filter's own prediction and update run in compiled kernels (``kernels``: the covariance prediction
+of ``van_loan_discretise`` + ``predict_covariance``, which stay here as their numpy reference, and the
+update below); products here are written ``a.dot(b)``, not ``a @ b``: the same BLAS calls without the
+matmul ufunc's dispatch.
 """
 
 from __future__ import annotations
@@ -95,9 +96,10 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, hm: np.nd
     y = np.asarray(z, float) - np.asarray(h, float)
     for i in angle_rows:
         y[i] = wrap_pi(float(y[i]))
+    contiguous = np.ascontiguousarray  # (no-ops for the navigator's arrays) one compiled signature
     x_new, p_new, nis, status = kernels.joseph_update(
-        x, p, y, np.ascontiguousarray(hm, dtype=float), np.ascontiguousarray(r, dtype=float),
-        _frozen_mask(len(x), tuple(frozen)), math.inf if gate is None else float(gate))
+        contiguous(x, dtype=float), contiguous(p, dtype=float), y, contiguous(hm, dtype=float),
+        contiguous(r, dtype=float), _frozen_mask(len(x), tuple(frozen)), math.inf if gate is None else float(gate))
     innovation = tuple(y.tolist())
     if status != kernels.ACCEPTED:
         return x, p, Innovation(False, _REASONS[status], float(nis), len(y), innovation)

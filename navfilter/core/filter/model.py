@@ -203,6 +203,7 @@ class ProcessModel:
                                           inputs.torque_nm or 0.0)
         else:
             rudder, rps, pitch, torque = 0.0, 0.0, 0.0, 0.0
+        x = np.ascontiguousarray(x, dtype=float)  # (a no-op for the navigator's x) one compiled signature
         dx, a = model_kernel.filter_derivative(self._ship_vector, self._consts, self._a_fixed[model_based], x,
                                                model_based, with_jacobian, float(rudder), float(rps), float(pitch),
                                                float(torque), float(inputs.roll_lf_rad), tau, wind_jac)
@@ -218,5 +219,6 @@ class ProcessModel:
         """P(t + dt) = F P F^T + Q with F, Q from A at x (the Van Loan series of ekf.van_loan_discretise), for the
         accumulated interval dt (kernels.predict_covariance)."""
         _, a = self.derivative(x, inputs, model_based, with_jacobian=True)
-        return kernels.predict_covariance(p, a, self.spectral_densities(model_based, inputs), float(dt))
+        return kernels.predict_covariance(np.ascontiguousarray(p, dtype=float), a,
+                                          np.ascontiguousarray(self.spectral_densities(model_based, inputs)), float(dt))
 
