@@ -26,7 +26,7 @@ from navfilter.config import load_sensor_suite, load_ship
 from navfilter.core import evaluation
 from navfilter.core.filter.navigator import FILTERED_KINDS, FilterOptions
 from navfilter.core.filter.state import N_STATES
-from navfilter.core.filter.stream import JSON, Rejected
+from navfilter.core.filter.stream import JSON, LiveStream, Rejected
 from navfilter.core.sim import scenario
 
 
@@ -288,9 +288,21 @@ def _filterpy_reference(n_updates: int) -> None:
         kf.update(z, lambda x: hm, lambda x: hm.dot(x))
 
 
-def bench_speed(duration_s: float = 3600.0, out=print, log: Path | None = None) -> None:
-    """Replay speed on one log, every stage in this process, as CPU time (the machine is shared: wall time is
-    printed for the full replay only) and real-time factors:
+def _replay_pass(ship, suite, path: Path, samples) -> tuple[float, float, np.ndarray, LiveStream]:
+    """(CPU s, wall s, per-sample latencies s, the stream) of one full replay of the samples."""
+    stream = make_stream(ship, suite, FilterOptions(), datum=metadata_datum(path))
+    latencies = np.empty(len(samples))
+    wall, cpu = time.perf_counter(), time.process_time()
+    for i, sample in enumerate(samples):
+        t0 = time.perf_counter()
+        stream.feed(*sample)
+        latencies[i] = time.perf_counter() - t0
+    stream.flush()
+    return time.process_time() - cpu, time.perf_counter() - wall, latencies, stream
+
+
+def bench_speed(duration_s: float = 3600.0, out=print, log: Path | None = None, passes: int = 3) -> None:
+    """Replay speed on one log, every stage in this process, as CPU time and real-time factors:
 
     * MCAP read: the samples of the log (trial_log.iter_messages, JSON payloads decoded);
     * decode only: every line to measurements with the stream's decoders, no filter;
@@ -298,8 +310,10 @@ def bench_speed(duration_s: float = 3600.0, out=print, log: Path | None = None) 
       outputs), with the per-sentence latency;
     * the filterpy reference: a generic 22-state EKF doing one predict + update per filtered measurement;
 
-    and the ratios. ``log``: the log to replay (default: the bundled 10-minute survey; without it, e.g. in a wheel
-    install, a ``duration_s`` survey is simulated first)."""
+    and the ratios. The stages run in turn ``passes`` times and each figure is its fastest pass: on a shared
+    machine a stage's CPU time grows with the load of the moment (cache and core sharing), and interleaving
+    the stages exposes them to the same load. ``log``: the log to replay (default: the bundled 10-minute
+    survey; without it, e.g. in a wheel install, a ``duration_s`` survey is simulated first)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(log) if log is not None else BUNDLED_SURVEY
         if log is None and not path.exists():
@@ -313,32 +327,36 @@ def bench_speed(duration_s: float = 3600.0, out=print, log: Path | None = None) 
         warm = make_stream(ship, suite, FilterOptions(), datum=metadata_datum(path))
         for sample in itertools.islice(raw_samples(path), 2000):  # imports, caches and compiled kernels
             warm.feed(*sample)
-        samples, read_cpu = _cpu(lambda: list(raw_samples(path)))
+        best = {}
+        p99s = []
+        for _ in range(passes):
+            samples, read_cpu = _cpu(lambda: list(raw_samples(path)))
+            _, decode_cpu = _cpu(_decode_only, samples)
+            replay_cpu, replay_wall, latencies, stream = _replay_pass(ship, suite, path, samples)
+            n_filtered = _filtered_count(stream.navigator.health_report())
+            _, reference_cpu = _cpu(_filterpy_reference, n_filtered)
+            p99s.append(np.percentile(latencies, 99))
+            for key, value in (("read", read_cpu), ("decode", decode_cpu), ("replay", replay_cpu),
+                               ("reference", reference_cpu)):
+                best[key] = min(best.get(key, math.inf), value)
+            if replay_cpu == best["replay"]:
+                fastest_wall, fastest_latencies = replay_wall, latencies
         timed = [s[3] for s in samples if s[3] is not None]
         span = (max(timed) - min(timed)) if timed else duration_s
-        _, decode_cpu = _cpu(_decode_only, samples)
-        stream = make_stream(ship, suite, FilterOptions(), datum=metadata_datum(path))
-        latencies = np.empty(len(samples))
-        wall, cpu = time.perf_counter(), time.process_time()
-        for i, sample in enumerate(samples):
-            t0 = time.perf_counter()
-            stream.feed(*sample)
-            latencies[i] = time.perf_counter() - t0
-        stream.flush()
-        replay_wall, replay_cpu = time.perf_counter() - wall, time.process_time() - cpu
-        n_filtered = _filtered_count(stream.navigator.health_report())
-        _, reference_cpu = _cpu(_filterpy_reference, n_filtered)
+        read_cpu, decode_cpu, replay_cpu, reference_cpu = (best[k] for k in ("read", "decode", "replay", "reference"))
         lines = stream.counts.lines + stream.counts.json_messages
         out(f"log {path.name}: {span:.0f} s, {lines} lines, {n_filtered} filtered measurements, {N_STATES} states "
-            f"(CPU time, real-time factor)")
+            f"(CPU time, fastest of {passes} interleaved passes; real-time factor)")
         for label, seconds in (("MCAP read", read_cpu), ("decode only", decode_cpu), ("full replay", replay_cpu),
                                ("filterpy EKF reference", reference_cpu),
                                ("full replay + MCAP read", replay_cpu + read_cpu)):
             out(f"  {label:24s} {seconds:6.2f} s  {span / seconds:7.0f}x real time")
-        out(f"  full replay wall time {replay_wall:.2f} s; {lines / replay_cpu:.0f} lines/s; "
+        out(f"  full replay wall time {fastest_wall:.2f} s; {lines / replay_cpu:.0f} lines/s; "
             f"{replay_cpu / max(n_filtered, 1) * 1e6:.0f} us per filtered measurement "
             f"(reference {reference_cpu / max(n_filtered, 1) * 1e6:.0f} us)")
         out(f"  ratios: full replay / filterpy reference {replay_cpu / reference_cpu:.2f}x; decode / full replay "
             f"{100 * decode_cpu / replay_cpu:.0f} %; MCAP read / full replay {100 * read_cpu / replay_cpu:.0f} %")
-        out(f"  per-sentence latency (decode, push, fuse up to the horizon): p50 {np.percentile(latencies, 50) * 1e6:.0f} us,"
-            f" p99 {np.percentile(latencies, 99) * 1e6:.0f} us, max {latencies.max() * 1e3:.1f} ms")
+        out(f"  per-sentence latency (decode, push, fuse up to the horizon), fastest pass: p50 "
+            f"{np.percentile(fastest_latencies, 50) * 1e6:.0f} us, p99 {np.percentile(fastest_latencies, 99) * 1e6:.0f}"
+            f" us, max {fastest_latencies.max() * 1e3:.1f} ms; p99 of every pass "
+            + ", ".join(f"{p * 1e6:.0f}" for p in p99s) + " us")
