@@ -173,3 +173,22 @@ def test_kernels_compile_without_a_writable_cache(monkeypatch):
     monkeypatch.setattr(kernels, "njit", njit)
     twice = kernels.compiled(lambda v: 2.0 * v)
     assert twice(1.5) == 3.0
+
+
+@pytest.mark.parametrize("model_based, wind", [(True, False), (True, True), (False, False)])
+def test_rk2_step_is_the_midpoint_rule_on_the_derivative(ships, rng, model_based, wind):
+    from navfilter.config import load_sensor_suite
+    from navfilter.core.filter.model import ProcessModel, ProcessNoise
+
+    model = ProcessModel(ships["zeefakkel"], load_sensor_suite("full"), ProcessNoise(), math.radians(52.0))
+    inputs = Inputs(rudder_rad=0.2, rps=3.0, pitch_ratio=0.7, torque_nm=2e4, roll_lf_rad=0.01, wind_n_mps=-6.0,
+                    wind_e_mps=4.0, wind_active=wind)
+    x = np.zeros(N_STATES)
+    x[S.HEADING], x[S.U], x[S.V], x[S.R] = 1.0, 4.5, 0.2, 0.02
+    x[S.CURRENT_N:] = rng.normal(0, 0.05, N_STATES - S.CURRENT_N)
+    for dt in (0.01, 0.1, 0.5):
+        k1, _ = model.derivative(x, inputs, model_based)
+        k2, _ = reference_derivative(model, x + 0.5 * dt * k1, inputs, model_based, False)
+        x_new, f0 = model.step_mean(x, inputs, model_based, dt)
+        assert np.allclose(f0, reference_derivative(model, x, inputs, model_based, False)[0], rtol=1e-13, atol=1e-15)
+        assert np.allclose(x_new, x + dt * k2, rtol=1e-13, atol=1e-13)

@@ -33,15 +33,11 @@ from navfilter.core.sensors import gnss, gyrocompass
 from navfilter.core.sensors.suite import SensorSuite
 from navfilter.core.ship.params import ShipParams
 
-from . import wind_input as _wind
 from navfilter.core.geodesy import EARTH_RADIUS_M, EARTH_RATE_RAD_S
 
 from . import kernels, model_kernel
 from .state import N_STATES, Inputs, S
 
-_NO_LOAD = (0.0, 0.0, 0.0)
-_NO_LOAD_JACOBIAN = np.zeros((3, 5))
-_NO_LOAD_JACOBIAN.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -114,6 +110,7 @@ class ProcessModel:
         self._wave_yaw_gains = (-w0 * w0, 2.0 * noise.wave_yaw_damping * w0)  # r_w' = g0 psi_w - g1 r_w
         self._a_fixed = {flag: self._fixed_jacobian(flag) for flag in (True, False)}
         self._ship_vector = model_kernel.ship_vector(ship)
+        self._wind_vector = model_kernel.wind_vector(ship)
         self.lat_rad = datum_lat_rad
 
     def _spectral_densities(self, model_based: bool, wind: bool = False) -> np.ndarray:
@@ -189,31 +186,28 @@ class ProcessModel:
         consts.flags.writeable = False
         self._consts = consts
 
+    def _kernel_inputs(self, inputs: Inputs, model_based: bool) -> tuple:
+        """The held inputs as the kernels take them: rudder, rps, pitch, torque, roll, wind on, wind north/east."""
+        if not model_based:
+            return 0.0, 0.0, 0.0, 0.0, float(inputs.roll_lf_rad), False, 0.0, 0.0
+        return (float(inputs.rudder_rad), float(inputs.rps or 0.0), float(inputs.pitch_ratio or 0.0),
+                float(inputs.torque_nm or 0.0), float(inputs.roll_lf_rad), bool(inputs.wind_active),
+                float(inputs.wind_n_mps), float(inputs.wind_e_mps))
+
     def derivative(self, x: np.ndarray, inputs: Inputs, model_based: bool, with_jacobian: bool = False):
         """dx/dt (and A, else None) of the filter state: model_kernel.filter_derivative (the ship part is
-        inoue.derivative_terms / inoue.jacobians; the anemometer's wind load, when active, is wind_input's)."""
-        tau, wind_jac = _NO_LOAD, _NO_LOAD_JACOBIAN
-        if model_based:
-            if inputs.wind_active:  # the anemometer's wind load as the external load (wind_input)
-                tau, jac = _wind.wind_load(self.ship, x.tolist(), inputs, with_jacobian)
-                if jac is not None:
-                    jac.flags.writeable = False  # one compiled signature: the kernel only reads it
-                    wind_jac = jac
-            rudder, rps, pitch, torque = (inputs.rudder_rad, inputs.rps or 0.0, inputs.pitch_ratio or 0.0,
-                                          inputs.torque_nm or 0.0)
-        else:
-            rudder, rps, pitch, torque = 0.0, 0.0, 0.0, 0.0
+        inoue.derivative_terms / inoue.jacobians, the anemometer's wind load, when active, wind_input.wind_load)."""
         x = np.ascontiguousarray(x, dtype=float)  # (a no-op for the navigator's x) one compiled signature
-        dx, a = model_kernel.filter_derivative(self._ship_vector, self._consts, self._a_fixed[model_based], x,
-                                               model_based, with_jacobian, float(rudder), float(rps), float(pitch),
-                                               float(torque), float(inputs.roll_lf_rad), tau, wind_jac)
+        dx, a = model_kernel.filter_derivative(self._ship_vector, self._wind_vector, self._consts,
+                                               self._a_fixed[model_based], x, bool(model_based), with_jacobian,
+                                               *self._kernel_inputs(inputs, model_based))
         return dx, (a if with_jacobian else None)
 
     def step_mean(self, x: np.ndarray, inputs: Inputs, model_based: bool, dt: float):
         """x(t + dt) by the midpoint rule (RK2) on f; also returns f(x) at the start (for the VRU filter)."""
-        k1, _ = self.derivative(x, inputs, model_based)
-        k2, _ = self.derivative(x + 0.5 * dt * k1, inputs, model_based)
-        return x + dt * k2, k1
+        return model_kernel.rk2_step(self._ship_vector, self._wind_vector, self._consts, self._a_fixed[model_based],
+                                     np.ascontiguousarray(x, dtype=float), bool(model_based),
+                                     *self._kernel_inputs(inputs, model_based), float(dt))
 
     def propagate_covariance(self, x: np.ndarray, p: np.ndarray, inputs: Inputs, model_based: bool, dt: float):
         """P(t + dt) = F P F^T + Q with F, Q from A at x (the Van Loan series of ekf.van_loan_discretise), for the

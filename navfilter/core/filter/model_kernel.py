@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from navfilter.core.disturbances.wind import AIR_DENSITY_KG_M3, BLENDERMANN_COEFFICIENTS
 from navfilter.core.ship.params import ShipParams
 
 from .kernels import compiled
@@ -36,6 +37,20 @@ CONST_FIELDS = ("gyro_c", "loop_00", "loop_01", "loop_10", "loop_11", "loop_driv
                 "gps_inv_tau", "wave_stiffness", "wave_damping")
 """gyro_c = R_e Omega cos(lat) (gyrocompass.steady_speed_error_rad); the loop matrix; the Gauss-Markov rates;
 the wave-yaw shaping filter's gains (r_w' = stiffness psi_w - damping r_w)."""
+
+
+WIND_FIELDS = ("cd_t", "cd_l_af_bow", "cd_l_af_stern", "delta", "frontal_area_m2", "lateral_area_m2", "length_oa_m",
+               "lateral_centre_x_m", "rho_air")
+"""Entries of :func:`wind_vector`: the ship type's Blendermann coefficients, its windage and the air density."""
+
+
+def wind_vector(ship: ShipParams) -> np.ndarray:
+    """The windage of disturbances.wind.wind_load_body in WIND_FIELDS order, read only."""
+    w = ship.windage
+    vector = np.array([*BLENDERMANN_COEFFICIENTS[w.vessel_type], w.frontal_area_m2, w.lateral_area_m2,
+                       w.length_oa_m, w.lateral_centre_x_m, AIR_DENSITY_KG_M3], dtype=float)
+    vector.flags.writeable = False
+    return vector
 
 
 def ship_vector(ship: ShipParams) -> np.ndarray:
@@ -166,14 +181,92 @@ def _ship_jacobian(sp, a, u, v, r, phi, delta, rps, pitch, torque):
     a[_R, _RUDDER_OFFSET] = -(cr9 * (gf_d * cd - f_r * sd))
 
 
+_CD_T, _CD_BOW, _CD_STERN, _BL_DELTA, _A_F, _A_L, _L_OA, _S_L, _RHO_AIR = range(len(WIND_FIELDS))
+
+
 @compiled
-def filter_derivative(sp, c, a_fixed, x, model_based, with_jacobian, rudder, rps, pitch, torque, roll,
-                      tau, wind_jac):
+def _wind_load(wp, sp, jac, heading, u, v, current_n, current_e, wind_n, wind_e, with_jacobian):
+    """wind_input.wind_load of the held wind at the state: returns (X, Y, N); with_jacobian fills jac (3 x 5) with
+    d[X/m_x, Y/m_y, N/I_z] / d(psi, u, v, current_n, current_e). The load of disturbances.wind.wind_load_body
+    (Blendermann's coefficients, _coefficients_float) on the air velocity relative to the hull."""
+    ch, sh = math.cos(heading), math.sin(heading)
+    c_x, c_y = current_n * ch + current_e * sh, -current_n * sh + current_e * ch
+    w_x, w_y = wind_n * ch + wind_e * sh, -wind_n * sh + wind_e * ch
+    a_x, a_y = w_x - (u + c_x), w_y - (v + c_y)
+    speed_sq = a_x * a_x + a_y * a_y
+    gamma = math.atan2(-a_y, -a_x)
+    cd_t, delta = wp[_CD_T], wp[_BL_DELTA]
+    g = abs(gamma)
+    cd_l_af = wp[_CD_BOW] if g <= math.pi / 2.0 else wp[_CD_STERN]
+    cd_l = cd_l_af * wp[_A_F] / wp[_A_L]
+    k = 0.5 * delta * (1.0 - cd_l / cd_t)
+    sin_g, cos_g = math.sin(g), math.cos(g)
+    s2 = math.sin(2.0 * g)
+    den = 1.0 - k * s2 * s2
+    cx = -cd_l_af * cos_g / den
+    c_y_port = cd_t * sin_g / den
+    arm = wp[_S_L] / wp[_L_OA] - 0.18 * (g - math.pi / 2.0)
+    c_n_port = arm * c_y_port
+    side = 1.0 if gamma < 0.0 else -1.0
+    cy, cn = side * c_y_port, side * c_n_port
+    rho = wp[_RHO_AIR]
+    q = 0.5 * rho * speed_sq
+    a_f, a_l, length = wp[_A_F], wp[_A_L], wp[_L_OA]
+    load_x, load_y, load_n = q * cx * a_f, q * cy * a_l, q * cn * a_l * length
+    if with_jacobian:
+        d_den = -2.0 * k * math.sin(4.0 * g)
+        d_c_y_port = cd_t * (cos_g * den - sin_g * d_den) / (den * den)
+        sign = 1.0 if gamma > 0.0 else (-1.0 if gamma < 0.0 else 0.0)
+        dcx = sign * (cd_l_af * (sin_g * den + cos_g * d_den) / (den * den))
+        dcy, dcn = -d_c_y_port, -(-0.18 * c_y_port + arm * d_c_y_port)
+        half = 0.5 * rho
+        d_psi_x, d_psi_y = w_y - c_y, c_x - w_x
+        areas = (a_f, a_l, a_l * length)
+        coefficients = (cx, cy, cn)
+        slopes = (dcx, dcy, dcn)
+        masses = (sp[_MX], sp[_MY], sp[_IZ])
+        for i in range(3):
+            area, c, dc = areas[i], coefficients[i], slopes[i]
+            g_x = (rho * a_x * area * c + half * -a_y * area * dc) / masses[i]
+            g_y = (rho * a_y * area * c + half * a_x * area * dc) / masses[i]
+            jac[i, 0] = g_x * d_psi_x + g_y * d_psi_y
+            jac[i, 1] = -g_x
+            jac[i, 2] = -g_y
+            jac[i, 3] = -g_x * ch + g_y * sh
+            jac[i, 4] = -g_x * sh - g_y * ch
+    return load_x, load_y, load_n
+
+
+@compiled
+def filter_derivative(sp, wp, c, a_fixed, x, model_based, with_jacobian, rudder, rps, pitch, torque, roll,
+                      wind_active, wind_n, wind_e):
     """(dx/dt, A) of the filter state (ProcessModel.derivative); A is 0 x 0 without ``with_jacobian``.
 
     ``rudder``, ``rps``, ``pitch``, ``torque``: the held inputs (rudder before the offset state); ``roll``: the
-    VRU's low-frequency roll; ``tau``: the external load [X, Y, N] (the anemometer's wind, else zeros) and
-    ``wind_jac`` its (3, 5) Jacobian over (psi, u, v, current_n, current_e), added to A when model-based."""
+    VRU's low-frequency roll; ``wind_active``: the held true wind (``wind_n``, ``wind_e``, toward, m/s) loads the
+    ship model (wind_input), its Jacobian over (psi, u, v, current) added to A."""
+    wind_jac = np.zeros((3, 5))
+    tau = (0.0, 0.0, 0.0)
+    if model_based and wind_active:
+        tau = _wind_load(wp, sp, wind_jac, x[_PSI], x[_U], x[_V], x[_CN], x[_CE], wind_n, wind_e, with_jacobian)
+    return _assemble(sp, c, a_fixed, x, model_based, with_jacobian, rudder, rps, pitch, torque, roll, tau, wind_jac)
+
+
+@compiled
+def rk2_step(sp, wp, c, a_fixed, x, model_based, rudder, rps, pitch, torque, roll, wind_active, wind_n, wind_e,
+             dt):
+    """(x(t + dt) by the midpoint rule on f, f(x) at the start): ProcessModel.step_mean in one call."""
+    k1, _ = filter_derivative(sp, wp, c, a_fixed, x, model_based, False, rudder, rps, pitch, torque, roll,
+                              wind_active, wind_n, wind_e)
+    k2, _ = filter_derivative(sp, wp, c, a_fixed, x + 0.5 * dt * k1, model_based, False, rudder, rps, pitch, torque,
+                              roll, wind_active, wind_n, wind_e)
+    return x + dt * k2, k1
+
+
+@compiled
+def _assemble(sp, c, a_fixed, x, model_based, with_jacobian, rudder, rps, pitch, torque, roll,
+              tau, wind_jac):
+    """f(x) and A given the external load tau and its Jacobian (filter_derivative)."""
     n = x.shape[0]
     heading, u, v, r = x[_PSI], x[_U], x[_V], x[_R]
     current_n, current_e = x[_CN], x[_CE]
