@@ -290,3 +290,24 @@ def test_not_an_mcap_file(tmp_path):
             list(iter_messages(path))
         with pytest.raises(TrialLogError):
             read_metadata(path)
+
+
+@pytest.mark.parametrize("jitter_s", [0.0, 0.3, 50.0])
+def test_messages_come_in_the_mcap_readers_log_time_order(tmp_path, jitter_s):
+    """Chunks read in file order and merged: the same order as the mcap reader's log-time heap (log time, then
+    file position), for a file in log-time order, one a little behind it (arrival latency) and one shuffled
+    across many small chunks; with a topic selection too."""
+    rng = np.random.default_rng(3)
+    path = tmp_path / "order.mcap"
+    with TrialLogWriter(path, {"ship": "x"}, chunk_size=2048) as log:
+        for i in range(3000):
+            t = 1.75e9 + 0.01 * (i // 3) + (rng.uniform(0.0, jitter_s) if i % 4 == 0 else 0.0)
+            log.add_json(f"/topic{i % 3}", t, {"i": i}, "navfilter.Event", {"title": "e", "type": "object"})
+    with open(path, "rb") as f:
+        expected = [(channel.topic, message.log_time / 1e9, json.loads(message.data)["i"])
+                    for _, channel, message in make_reader(f).iter_messages(log_time_order=True)]
+    assert [(m.topic, m.log_time_s, m.data["i"]) for m in iter_messages(path)] == expected
+    assert [m.data["i"] for m in iter_messages(path, prefixes=("/topic1",))] == \
+        [i for topic, _, i in expected if topic == "/topic1"]
+    assert [m.data["i"] for m in iter_messages(path, topics=["/topic0", "/topic2"])] == \
+        [i for topic, _, i in expected if topic != "/topic1"]

@@ -20,7 +20,6 @@ chunk, in log-time order, and reports the damage with a :class:`TrialLogRecovery
 
 from __future__ import annotations
 
-import bisect
 import io
 import json
 import math
@@ -36,12 +35,12 @@ import numpy as np
 import zstandard
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.data_stream import ReadDataStream
 from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.records import Chunk
-from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
+from mcap.stream_reader import CRCValidationError
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
+
+from .chunks import ChunkOverrunError, merged_chunks
 
 METADATA_NAME = "navfilter.trial"
 NMEA_TOPIC_PREFIX = "/nmea/"
@@ -313,10 +312,8 @@ def iter_messages(path: str | Path, topics: Iterable[str] | None = None,
     """Decoded messages of a trial log in log-time order (CRCs validated); ``topics`` and ``prefixes`` (topic
     beginnings) select them (None: all).
 
-    The chunks are read in file order and merged by log time: a message is yielded once no chunk still to be
-    read starts before it, so the order is the mcap reader's log-time merge, (log time, chunk offset, position in
-    the chunk), without its per-message heap, and a file written nearly in log-time order (arrival times a
-    little behind the measurement order) holds about one chunk in memory.
+    The chunks are read in file order and merged by log time (chunks.merged_chunks): the mcap reader's
+    log-time order, (log time, chunk offset, position in the chunk), without its per-message heap.
 
     A truncated or unfinished file yields the messages of its complete chunks, sorted by log
     time, after a TrialLogRecoveryWarning. A file failing a CRC raises CorruptTrialLogError.
@@ -337,64 +334,14 @@ def iter_messages(path: str | Path, topics: Iterable[str] | None = None,
                 wanted = {channel_id: channel.topic for channel_id, channel in summary.channels.items()
                           if (topic_list is None or channel.topic in topic_list)
                           and (prefixes is None or channel.topic.startswith(prefixes))}
-                for log_time, publish_time, topic, data in _merged_chunks(f, summary.chunk_indexes, wanted, path):
+                for log_time, publish_time, topic, data in merged_chunks(f, summary.chunk_indexes, wanted):
                     yield _decode(topic, log_time, publish_time, data)
                 return
             for _, channel, message in reader.iter_messages(topics=topic_list, log_time_order=True):
                 if prefixes is None or channel.topic.startswith(prefixes):
                     yield _decode(channel.topic, message.log_time, message.publish_time, message.data)
-        except (CRCValidationError, zstandard.ZstdError) as err:
+        except (CRCValidationError, zstandard.ZstdError, ChunkOverrunError) as err:
             raise CorruptTrialLogError(f"{path}: {err}") from err
-
-
-_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
-_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-
-
-def _merged_chunks(f: BinaryIO, chunk_indexes, wanted: Mapping[int, str],
-                   path: str | Path) -> Iterator[tuple[int, int, str, bytes]]:
-    """The messages of every chunk in (log time, chunk offset, position) order (iter_messages)."""
-    chunks = sorted(chunk_indexes, key=lambda c: c.chunk_start_offset)
-    later_start = [math.inf] * (len(chunks) + 1)  # the earliest start of the chunks after each one
-    for i in range(len(chunks) - 1, -1, -1):
-        later_start[i] = min(later_start[i + 1], chunks[i].message_start_time)
-    buffer: list[tuple[int, int, str, bytes]] = []
-    for i, chunk_index in enumerate(chunks):
-        buffer.extend(_chunk_messages(f, chunk_index, wanted, path))
-        buffer.sort(key=_log_time)  # stable: file order among equal times; nearly sorted input is linear
-        ready = bisect.bisect_right(buffer, later_start[i + 1], key=_log_time)
-        yield from buffer[:ready]
-        del buffer[:ready]
-
-
-def _log_time(message: tuple) -> int:
-    return message[0]
-
-
-def _chunk_messages(f: BinaryIO, chunk_index, wanted: Mapping[int, str],
-                    path: str | Path) -> list[tuple[int, int, str, bytes]]:
-    """(log time ns, publish time ns, topic, payload) of the messages of one chunk on the ``wanted`` channels
-    (id -> topic), in file order. The chunk's CRC is checked (mcap's own chunk reader); its records are split
-    with struct (MCAP record: opcode u8, length u64, body; a message's body: channel u16, sequence u32, log and
-    publish time u64, data), a tenth of the cost of mcap's record objects."""
-    f.seek(chunk_index.chunk_start_offset + _RECORD_HEAD.size)
-    chunk = Chunk.read(ReadDataStream(f))
-    stream, length = get_chunk_data_stream(chunk, validate_crc=True)  # decompressed, CRC checked
-    data = stream.read(length)
-    messages, position, end = [], 0, len(data)
-    message_opcode, head, body_head = Opcode.MESSAGE, _RECORD_HEAD, _MESSAGE_HEAD
-    while position < end:
-        opcode, length = head.unpack_from(data, position)
-        body = position + head.size
-        position = body + length
-        if opcode == message_opcode:
-            channel_id, _, log_time, publish_time = body_head.unpack_from(data, body)
-            topic = wanted.get(channel_id)
-            if topic is not None:
-                messages.append((log_time, publish_time, topic, data[body + body_head.size:position]))
-    if position != end:
-        raise CorruptTrialLogError(f"{path}: records overrun the chunk at offset {chunk_index.chunk_start_offset}")
-    return messages
 
 
 def read_metadata(path: str | Path) -> dict[str, str]:
