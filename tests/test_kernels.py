@@ -1,4 +1,5 @@
-"""The compiled kernels against their numpy references: the Van Loan series of ekf and a plain Joseph update."""
+"""The compiled kernels against their references: the Van Loan series of ekf, a textbook Joseph update, and the
+process model assembled from the ship model (inoue) and the wind load (wind_input) in plain Python."""
 
 import math
 

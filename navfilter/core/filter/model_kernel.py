@@ -1,14 +1,16 @@
 """The filter's process model f(x) and A = df/dx as one compiled (numba) kernel.
 
-``ProcessModel.derivative`` calls :func:`filter_derivative` once per evaluation (twice per RK2 step), in
-place of ~200 Python float operations and three function layers. The ship part is the adapted Inoue model
-of ``navfilter.core.ship.inoue`` (``derivative_terms`` and ``jacobians``: the simulator's reference, which
-this kernel follows expression by expression; tests/test_kernels.py compares the two); the filter's own
-states (current, GPS bias, gyrocompass loop, forces, wave yaw) are assembled as in ``ProcessModel``.
+``ProcessModel.derivative`` calls :func:`filter_derivative`, ``ProcessModel.step_mean`` :func:`rk2_step`
+(two evaluations), in place of ~300 Python float operations and five function layers per evaluation. The
+ship part is the adapted Inoue model of ``navfilter.core.ship.inoue`` (``derivative_terms`` and
+``jacobians``), the anemometer's wind load that of ``wind_input.wind_load`` (``disturbances.wind``,
+Blendermann): both stay the references (the simulator runs them), which this kernel follows expression by
+expression, and tests/test_kernels.py compares with them; the filter's own states (current, GPS bias,
+gyrocompass loop, forces, wave yaw) are assembled as in ``ProcessModel``.
 Compiled like ``kernels`` (``kernels.compiled``: cached, no fastmath, no parallel: deterministic IEEE arithmetic).
 
-The ship's coefficients travel as one float array (:func:`ship_vector`, layout ``SHIP_FIELDS``), the
-filter's constants as another (``CONST_FIELDS``, ProcessModel builds it).
+The ship's coefficients travel as one float array (:func:`ship_vector`, layout ``SHIP_FIELDS``), its windage
+as another (:func:`wind_vector`), the filter's constants as a third (``CONST_FIELDS``, ProcessModel builds it).
 """
 
 from __future__ import annotations
