@@ -40,6 +40,8 @@ from mcap.stream_reader import CRCValidationError
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
+from .chunks import ChunkOverrunError, merged_chunks
+
 METADATA_NAME = "navfilter.trial"
 NMEA_TOPIC_PREFIX = "/nmea/"
 TRUTH_TOPIC = "/truth"
@@ -100,9 +102,13 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"), default=_json_default)
+"""One encoder for every message (json.dumps with options builds a new one per call); it holds no state."""
+
+
 def _encode_json(obj: Any) -> bytes:
     """Strict JSON (RFC 8259: no NaN/Infinity) as compact UTF-8 bytes."""
-    return json.dumps(obj, allow_nan=False, separators=(",", ":"), default=_json_default).encode()
+    return _ENCODER.encode(obj).encode()
 
 
 class TrialLogWriter:
@@ -267,9 +273,18 @@ def _open_checked(f: BinaryIO, path: str | Path) -> str | None:
     return problem
 
 
+_RAW_DECODE = json.JSONDecoder().raw_decode
+
+
 def _decode(topic: str, log_time_ns: int, publish_time_ns: int, data: bytes) -> LogMessage:
     try:
-        payload = json.loads(data)
+        text = data.decode()  # JSON is UTF-8 (RFC 8259): json.loads would first guess the encoding
+        try:
+            payload, end = _RAW_DECODE(text)
+        except json.JSONDecodeError:
+            end = -1
+        if end != len(text):
+            payload = json.loads(text)  # whitespace around the value, or trailing data: json.loads decides
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise CorruptTrialLogError(f"undecodable JSON payload on {topic}") from err
     return LogMessage(topic, log_time_ns / 1e9, publish_time_ns / 1e9, payload)
@@ -292,8 +307,13 @@ def _recover(f: BinaryIO, path: str | Path, reason: str,
     return recovered
 
 
-def iter_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[LogMessage]:
-    """Decoded messages of a trial log in log-time order (MCAP seeking reader, CRCs validated).
+def iter_messages(path: str | Path, topics: Iterable[str] | None = None,
+                  prefixes: tuple[str, ...] | None = None) -> Iterator[LogMessage]:
+    """Decoded messages of a trial log in log-time order (CRCs validated); ``topics`` and ``prefixes`` (topic
+    beginnings) select them (None: all).
+
+    The chunks are read in file order and merged by log time (chunks.merged_chunks): the mcap reader's
+    log-time order, (log time, chunk offset, position in the chunk), without its per-message heap.
 
     A truncated or unfinished file yields the messages of its complete chunks, sorted by log
     time, after a TrialLogRecoveryWarning. A file failing a CRC raises CorruptTrialLogError.
@@ -305,12 +325,22 @@ def iter_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iter
             if problem is not None:
                 recovered = _recover(f, path, problem, topic_list)
                 recovered.sort(key=lambda item: item[:2])
-                yield from (message for _, _, message in recovered)
+                yield from (message for _, _, message in recovered
+                            if prefixes is None or message.topic.startswith(prefixes))
                 return
             reader = SeekingReader(f, validate_crcs=True)
+            summary = reader.get_summary()
+            if summary is not None and summary.chunk_indexes:
+                wanted = {channel_id: channel.topic for channel_id, channel in summary.channels.items()
+                          if (topic_list is None or channel.topic in topic_list)
+                          and (prefixes is None or channel.topic.startswith(prefixes))}
+                for log_time, publish_time, topic, data in merged_chunks(f, summary.chunk_indexes, wanted):
+                    yield _decode(topic, log_time, publish_time, data)
+                return
             for _, channel, message in reader.iter_messages(topics=topic_list, log_time_order=True):
-                yield _decode(channel.topic, message.log_time, message.publish_time, message.data)
-        except (CRCValidationError, zstandard.ZstdError) as err:
+                if prefixes is None or channel.topic.startswith(prefixes):
+                    yield _decode(channel.topic, message.log_time, message.publish_time, message.data)
+        except (CRCValidationError, zstandard.ZstdError, ChunkOverrunError) as err:
             raise CorruptTrialLogError(f"{path}: {err}") from err
 
 
