@@ -5,11 +5,14 @@ same ``LiveStream`` as replay (navfilter.adapters.replay.make_stream); its outpu
 
 * ``state``: JSON ``navfilter.State`` of every estimate, on the filter's measurement-time grid at
   ``state_rate_hz``; also a queryable answering the latest state;
-* ``health``: JSON ``navfilter.Health`` every 1/``health_rate_hz`` s of wall time and whenever the
-  mode or a source's status changes, and a last one at shutdown;
+* ``health``: JSON ``navfilter.Health`` every 1/``health_rate_hz`` s of wall time and, batched over
+  ``HEALTH_BATCH_S``, when the mode or a source's status changes, and a last one at shutdown; also a
+  queryable answering the latest one (what ``navfilter healthcheck`` asks: the reply names its session);
 * ``nmea/out``: GGA (quality 6 while dead reckoning), RMC, VTG, HDT, ROT of the integrated solution
   (talker IN, TAG-blocked with its time) at ``nmea_rate_hz``;
-* ``config``: a queryable answering the running configuration; ``alive/navfilter``: liveliness token.
+* ``config``: a queryable answering the running configuration; ``alive/navfilter``: liveliness token;
+  ``daemon/<zid>``: liveliness token naming the daemon's zenoh session (docs/daemon.md: one daemon per prefix,
+  the health's ``daemon.zid``).
 
 Clock (``[filter] clock``): ``arrival`` uses the wall-clock time at which zenoh delivered a
 sample (live sensors) and advances the horizon on that clock while no sample comes; lines more
@@ -19,8 +22,14 @@ Bad input is counted (health ``decode_rejections`` and per input key) and logged
 Logs are JSON lines on stderr. SIGTERM/SIGINT: inputs closed, the pending measurements fused, outputs
 and a last health published, session closed, exit 0.
 
+Bounded intake (navfilter.service_intake): oversized payloads, JSON nested too deep and sources beyond
+``[daemon] max_sources`` are refused before decoding; the queue holds ``[daemon] queue_capacity`` samples and
+drops the oldest (health ``daemon.dropped_backlog``; ``daemon.backlog`` is its length). Once a stop is asked
+for, the daemon fuses for at most ``STOP_BUDGET_S`` more (the queue, the pending measurements; a long
+prediction step is ended from the state hook), the rest counted as ``dropped_at_stop``: a stop takes < 1 s.
+
 Threads (``[daemon] idle``): with ``sleep`` (the default) the zenoh callback only time-stamps a sample and
-puts it on an unbounded queue; it runs in zenoh's receiving thread (``indirect=False``), because the
+puts it on a bounded queue; it runs in zenoh's receiving thread (``indirect=False``), because the
 default hand-over to a Python thread can drop samples when that thread lags, and the main loop blocks on
 the queue. With ``spin`` zenoh keeps the samples in bounded FIFO channels and the main loop polls them
 without sleeping: one core busy all the time, for a lower latency (navfilter.adapters.zenoh.receivers).
@@ -42,18 +51,40 @@ from typing import Callable
 import zenoh
 
 from navfilter.adapters.replay import make_stream
-from navfilter.adapters.zenoh.keys import (KeyKind, alive_key, config_key, health_key, nmea_out_key, source_of,
-                                           state_key)
+from navfilter.adapters.zenoh.keys import (KeyKind, alive_key, config_key, daemon_key, daemon_selector, health_key,
+                                           json_too_deep, nmea_out_key, source_of, state_key)
 from navfilter.adapters.zenoh.receivers import RECEIVERS
 from navfilter.adapters.zenoh.session import open_session
 from navfilter.core.filter.navigator import Output
 from navfilter.core.filter.stream import JSON, NMEA
 from navfilter.core.measurement import Kind
 from navfilter.service_config import ServiceConfig
+from navfilter.service_intake import (JSON_TOO_DEEP, PAYLOAD_TOO_LARGE, TOO_MANY_SOURCES, most_relevant, new_sources,
+                                      tag_sources)
 from navfilter.service_messages import NODE, JsonLog, finite_json, nmea_lines, percentiles_ms, state_message
 
-_LINGER_S = 0.5  # BLOCK puts drain before the session closes
+_LINGER_S = 0.1  # BLOCK puts drain before the session closes (loopback: well under 10 ms)
 _LOG_EVERY_S = 1.0  # at most one log line per rejection reason per second
+HEALTH_BATCH_S = 0.1  # status changes are looked for, and published together, at most this often
+STOP_BUDGET_S = 0.2  # longest the daemon goes on fusing once a stop is asked for: SIGTERM to exit stays < 1 s
+_QUERY_TIMEOUT_S = 2.0  # liveliness query of other daemons (answered by the router at once)
+
+
+class _StopBudgetSpent(BaseException):
+    """Raised from the state hook to end a fusion step that runs past the stop budget (not an Exception:
+    nothing on the way may count it as a decoder error)."""
+
+
+class SecondDaemon(RuntimeError):
+    """Another daemon's liveliness token is alive on this prefix (docs/daemon.md, "One daemon per prefix")."""
+
+
+def other_daemons(session: zenoh.Session, prefix: str, own_zid: str | None = None) -> list[str]:
+    """The zenoh ids of the daemons whose ``daemon/<zid>`` token is alive on ``prefix``, other than ``own_zid``."""
+    zids = {str(reply.ok.key_expr).rsplit("/", 1)[-1]
+            for reply in session.liveliness().get(daemon_selector(prefix), timeout=_QUERY_TIMEOUT_S)
+            if reply.ok is not None}
+    return sorted(zids - {own_zid})
 
 
 class Daemon:
@@ -67,7 +98,7 @@ class Daemon:
                                   max_clock_offset_s=config.max_clock_offset_s, max_pending=20_000)
         self._pubs: dict = {}
         self._live = config.clock == "arrival"
-        self._samples = RECEIVERS[config.idle](clock)
+        self._samples = RECEIVERS[config.idle](clock, config.queue_capacity, config.max_payload_bytes)
         self._latest_state: bytes | None = None
         self._config_json = json.dumps(finite_json(config.as_dict())).encode()
         self.counters = Counter()
@@ -80,6 +111,12 @@ class Daemon:
         self._signature = None
         self._fix_values: dict = {}
         self._started = clock()
+        self._sources: set[str] = set()
+        self._zid = str(session.info.zid())
+        self._latest_health: bytes | None = None
+        self._others: set[str] = set()
+        self._stop: threading.Event | None = None
+        self._stop_seen: float | None = None
 
     # ----------------------------------------------------------------------------------- zenoh
     def _on_query(self, payload: Callable[[], bytes | None], key: str):
@@ -91,9 +128,39 @@ class Daemon:
                 query.reply(key, data, encoding=zenoh.Encoding.APPLICATION_JSON)
         return reply
 
+    def _on_daemon_token(self, sample: zenoh.Sample) -> None:
+        zid = str(sample.key_expr).rsplit("/", 1)[-1]
+        if zid == self._zid:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._others.add(zid)
+            self.log("error", "second_daemon", prefix=self.config.prefix, other_zid=zid, zid=self._zid)
+        else:
+            self._others.discard(zid)
+
+    def _claim_prefix(self):
+        """This daemon's ``daemon/<zid>`` token, declared only while no other daemon holds the prefix; of two
+        that start at once, the one with the greater zenoh id withdraws (docs/daemon.md). SecondDaemon else."""
+        prefix = self.config.prefix
+        for zid in other_daemons(self.session, prefix, self._zid):
+            raise SecondDaemon(f"another navfilter daemon is alive on {prefix}: zenoh id {zid}; stop it first "
+                               f"(docs/daemon.md)")
+        token = self.session.liveliness().declare_token(daemon_key(prefix, self._zid))
+        rivals = [zid for zid in other_daemons(self.session, prefix, self._zid) if zid < self._zid]
+        if rivals:
+            token.undeclare()
+            raise SecondDaemon(f"another navfilter daemon started on {prefix} at the same time: zenoh id "
+                               f"{rivals[0]} keeps it (docs/daemon.md)")
+        return token
+
     def run(self, stop: threading.Event, on_ready: Callable[[], None] | None = None) -> Counter:
-        """Serve until ``stop`` is set; returns the counters. Closes nothing it did not open."""
+        """Serve until ``stop`` is set; returns the counters. Closes nothing it did not open.
+
+        SecondDaemon when another daemon holds the prefix (nothing is declared then)."""
         prefix, s = self.config.prefix, self.session
+        self._stop, self._stop_seen = stop, None
+        daemon_token = self._claim_prefix()
+        watcher = s.liveliness().declare_subscriber(daemon_selector(prefix), self._on_daemon_token)
         # REMOTE: the daemon's own subscription nmea/* does not receive its nmea/out
         block = dict(congestion_control=zenoh.CongestionControl.BLOCK, allowed_destination=zenoh.Locality.REMOTE)
         pubs = {"state": s.declare_publisher(state_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
@@ -103,44 +170,98 @@ class Daemon:
         queryables = [s.declare_queryable(state_key(prefix), self._on_query(lambda: self._latest_state,
                                                                             state_key(prefix))),
                       s.declare_queryable(config_key(prefix), self._on_query(lambda: self._config_json,
-                                                                             config_key(prefix)))]
+                                                                             config_key(prefix))),
+                      s.declare_queryable(health_key(prefix), self._on_query(lambda: self._latest_health,
+                                                                             health_key(prefix)))]
         subscribers = [s.declare_subscriber(f"{prefix}/{channel}/*", self._samples.handler())
                        for channel in (NMEA, JSON)]
         self._samples.attach(subscribers)
         token = s.liveliness().declare_token(alive_key(prefix, NODE))
-        self.log("info", "ready", prefix=prefix, clock=self.config.clock, config=self.config.source)
+        self._publish_health(pubs["health"])  # the health queryable has a report from the start
+        self.log("info", "ready", prefix=prefix, clock=self.config.clock, config=self.config.source, zid=self._zid)
         if on_ready is not None:
             on_ready()
-        tick_s = 1.0 / self.config.state_rate_hz
-        next_health = self.clock()
         try:
-            while not stop.is_set():
-                item = self._samples.next(tick_s)
-                if item is not None:
-                    self._process(item)
-                elif self._live:
-                    self._log_events(self.stream.tick(self.clock()))
-                changed = self._changed()  # always evaluated: it keeps the last signature
-                if changed or self.clock() >= next_health:
-                    self._publish_health(pubs["health"])
-                    next_health = self.clock() + 1.0 / self.config.health_rate_hz
+            self._serve(stop, pubs["health"])
+        except _StopBudgetSpent:
+            pass
         finally:
             for subscriber in subscribers:
                 subscriber.undeclare()
-            for item in self._samples.drain():
-                self._process(item)
+            self._stop_seen = self._stop_seen or time.monotonic()
+            try:
+                for item in self._samples.drain():
+                    if self._budget_left():
+                        self._process(item)
+                    else:
+                        self.counters["dropped_at_stop"] += 1
+                if self._budget_left():
+                    self._log_events(self.stream.flush())
+            except _StopBudgetSpent:
+                self.counters["dropped_at_stop"] += self._samples.waiting() or 0
             self._samples.detach()
-            self._log_events(self.stream.flush())
             self._publish_health(pubs["health"], final=True)
             time.sleep(_LINGER_S)
-            token.undeclare()
-            for declared in (*queryables, *pubs.values()):
+            for declared in (token, watcher, daemon_token, *queryables, *pubs.values()):
                 declared.undeclare()
-            self.log("info", "stopped", **{k: v for k, v in self.counters.items()})
+            self.log("info", "stopped", **{k: v for k, v in self.counters.items()},
+                     shutdown_s=time.monotonic() - self._stop_seen)
         return self.counters
 
+    def _serve(self, stop: threading.Event, health: zenoh.Publisher) -> None:
+        """The main loop: samples fused as they come, the live clock ticked while none comes, health at its
+        rate and, batched, on changes. Returns when ``stop`` is set."""
+        tick_s = 1.0 / self.config.state_rate_hz
+        next_look = self.clock()
+        next_health = next_look + 1.0 / self.config.health_rate_hz
+        while not stop.is_set():
+            item = self._samples.next(tick_s)
+            if item is not None:
+                self._process(item)
+            elif self._live:
+                self._log_events(self.stream.tick(self.clock()))
+            now = self.clock()
+            if now >= next_look:  # changes batched: looked for (and published) at most every HEALTH_BATCH_S
+                next_look = now + HEALTH_BATCH_S
+                if self._changed():
+                    next_health = now
+            if now >= next_health:
+                self._publish_health(health)
+                next_health = now + 1.0 / self.config.health_rate_hz
+
+    def _budget_left(self) -> bool:
+        """False once a stop was asked for more than STOP_BUDGET_S ago (from when it was first seen)."""
+        if self._stop is None or not self._stop.is_set():
+            return True
+        now = time.monotonic()
+        if self._stop_seen is None:
+            self._stop_seen = now
+        return now - self._stop_seen <= STOP_BUDGET_S
+
     # ----------------------------------------------------------------------------------- samples
-    def _process(self, item: tuple[float, str, bytes]) -> None:
+    def _refused(self, key: str, reason: str, detail: str) -> bool:
+        """Count and log a sample refused at the intake (navfilter.service_intake); True when refused."""
+        self.stream.counts.rejected[reason] += 1
+        if key in self.inputs:
+            self.inputs[key]["rejected"] += 1
+        self._log_rejection(key, reason, detail)
+        return True
+
+    def _refuse(self, key: str, kind: KeyKind, source: str, payload: bytes | None) -> bool:
+        """Whether the intake refuses a sample (its size, the sources it names, its JSON depth), counted."""
+        config = self.config
+        if payload is None:
+            return self._refused(key, PAYLOAD_TOO_LARGE, f"payload longer than {config.max_payload_bytes} bytes")
+        names = [source, *tag_sources(payload)] if kind is KeyKind.NMEA and b"\\" in payload else [source]
+        new = new_sources(self._sources, names, config.max_sources)
+        if new is None:
+            return self._refused(key, TOO_MANY_SOURCES, f"more than {config.max_sources} sources: {names[-1]!r}")
+        if kind is KeyKind.JSON and json_too_deep(payload, config.max_json_depth):
+            return self._refused(key, JSON_TOO_DEEP, f"JSON nests deeper than {config.max_json_depth} levels")
+        self._sources |= new
+        return False
+
+    def _process(self, item: tuple[float, str, bytes | None]) -> None:
         t_arrival_s, key, payload = item
         try:
             kind, source = source_of(key, self.config.prefix)
@@ -149,6 +270,8 @@ class Daemon:
         if kind not in (KeyKind.NMEA, KeyKind.JSON):
             return  # nmea/out is this daemon's own output
         self.counters["samples"] += 1
+        if self._refuse(key, kind, source, payload):
+            return
         counts = self.inputs.setdefault(key, Counter())
         counts["samples"] += 1
         self._last_arrival[key] = t_arrival_s
@@ -201,6 +324,8 @@ class Daemon:
                 pubs["nmea"].put(text)
                 self.counters["nmea_out"] += 1
         self.counters["states"] += 1
+        if not self._budget_left():  # a stop waits on this step: end it (its later states are not needed)
+            raise _StopBudgetSpent
 
     # ----------------------------------------------------------------------------------- health
     def _changed(self) -> bool:
@@ -219,11 +344,18 @@ class Daemon:
         report = nav.health_report() if nav is not None else {"t": None, "mode": "not_initialised",
                                                                "time_since_fix_s": None, "rejections": {},
                                                                "sources": {}}
-        inputs = {key: {**c, "age_s": now - self._last_arrival[key]} for key, c in self.inputs.items()}
+        inputs, inputs_omitted = most_relevant({key: {**c, "age_s": now - self._last_arrival[key]}
+                                                for key, c in self.inputs.items()})
+        sources, sources_omitted = most_relevant(report["sources"])
+        daemon = {"zid": self._zid, "started_s": self._started, "period_s": 1.0 / self.config.health_rate_hz,
+                  "backlog": self._samples.waiting(), "dropped_backlog": self._samples.dropped,
+                  "dropped_at_stop": self.counters["dropped_at_stop"], "sources_seen": len(self._sources),
+                  "sources_omitted": sources_omitted, "inputs_omitted": inputs_omitted,
+                  "other_daemons": sorted(self._others)}
         return finite_json({
             "t": report["t"], "t_wall": now, "vessel": self.config.vessel, "final": final,
             "initialised": nav is not None and nav.t_s is not None, "mode": report["mode"],
-            "time_since_fix_s": report["time_since_fix_s"], "sources": report["sources"],
+            "time_since_fix_s": report["time_since_fix_s"], "sources": sources, "daemon": daemon,
             "filter_rejections": report["rejections"], "decode_rejections": dict(counts.rejected),
             "ignored": dict(counts.ignored), "measurements": dict(counts.measurements), "inputs": inputs,
             "counters": {"samples": self.counters["samples"], "lines": counts.lines,
@@ -234,7 +366,8 @@ class Daemon:
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
         self.counters["health"] += 1
-        publisher.put(json.dumps(self.health_message(final)).encode())
+        self._latest_health = json.dumps(self.health_message(final)).encode()
+        publisher.put(self._latest_health)
 
 
 def serve(config: ServiceConfig, stop: threading.Event, on_ready: Callable[[], None] | None = None,

@@ -12,13 +12,14 @@ import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from navfilter.adapters.zenoh.keys import check_part, vessel_prefix
-from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
+from navfilter.adapters.zenoh.keys import MAX_JSON_DEPTH, check_part, vessel_prefix
+from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES, MAX_PAYLOAD_BYTES, QUEUE_CAPACITY
 from navfilter.adapters.zenoh.session import load_config
 from navfilter.config import load_sensor_suite, load_ship, read_toml
 from navfilter.core.filter.navigator import FilterOptions
 from navfilter.core.filter.stream import FUSION_DELAY_S
 from navfilter.core.geodesy import Datum
+from navfilter.service_intake import MAX_SOURCES
 
 CLOCKS = ("arrival", "measurement")
 MODELS = ("auto", "kinematic")
@@ -49,6 +50,10 @@ class ServiceConfig:
     timeouts_s: dict | None = None
     idle: str = IDLE_STRATEGIES[0]
     source: str = "<built in code>"
+    queue_capacity: int = QUEUE_CAPACITY
+    max_payload_bytes: int = MAX_PAYLOAD_BYTES
+    max_json_depth: int = MAX_JSON_DEPTH
+    max_sources: int = MAX_SOURCES
 
     @property
     def prefix(self) -> str:
@@ -69,6 +74,7 @@ class ServiceConfig:
 
 
 _FIELD_DEFAULTS = {f.name: f.default for f in fields(ServiceConfig)}
+_LIMITS = ("queue_capacity", "max_payload_bytes", "max_json_depth", "max_sources")  # [daemon] whole numbers >= 1
 
 
 def _from_fields(*names: str) -> dict:
@@ -81,7 +87,7 @@ _DEFAULTS = {
     "filter": _from_fields("model", "clock", "fusion_delay_s") | {"datum_deg": None}
     | _from_fields("max_clock_offset_s"),
     "output": _from_fields("state_rate_hz", "health_rate_hz", "nmea_rate_hz"),
-    "daemon": _from_fields("idle"),
+    "daemon": _from_fields("idle", *_LIMITS),
     "timeouts_s": dict(FilterOptions().timeouts_s),
 }
 
@@ -94,6 +100,13 @@ def _number(where: str, value, low: float, high: float = math.inf, low_open: boo
         bound = f"{'>' if low_open else '>='} {low}" + (f" and <= {high}" if high < math.inf else "")
         raise ConfigError(f"{where} must be {bound}, got {value!r}")
     return float(value)
+
+
+def _whole(where: str, value) -> int:
+    """A whole number >= 1, else ConfigError naming the key."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f"{where} must be a whole number >= 1, got {value!r}")
+    return value
 
 
 def _file(base: Path, ref: str) -> str | Path:
@@ -169,8 +182,9 @@ def _build_config(path: Path, data: dict) -> ServiceConfig:
         load_config(zenoh_path)
     except (FileNotFoundError, ValueError) as err:
         raise ConfigError(str(err)) from None
+    limits = {key: _whole(f"[daemon] {key}", merged["daemon"][key]) for key in _LIMITS}
     return ServiceConfig(vessel["name"], vessel["ship"], vessel["sensors"], ship, suite, zenoh_path, filt["model"],
                          filt["clock"], _number("[filter] fusion_delay_s", filt["fusion_delay_s"], 0.0, 60.0, False),
                          datum, _number("[filter] max_clock_offset_s", filt["max_clock_offset_s"], 0.0),
                          rates["state_rate_hz"], rates["health_rate_hz"], rates["nmea_rate_hz"], timeouts,
-                         merged["daemon"]["idle"], str(path))
+                         merged["daemon"]["idle"], str(path), **limits)

@@ -345,7 +345,10 @@ def tag_time_run(tmp_path_factory, request):
     while this process publishes garbage on every input key; then SIGTERM. Returns what was received and the
     daemon's exit."""
     tmp = tmp_path_factory.mktemp("tag")
-    toml, client, port = write_configs(tmp, "tagship", "measurement", f'[daemon]\nidle = "{request.param}"\n')
+    # a queue for the whole log: `play --rate 0` sends faster than the daemon fuses, and this run is compared
+    # with the replay sample for sample (the default bound would drop the oldest)
+    toml, client, port = write_configs(tmp, "tagship", "measurement",
+                                       f'[daemon]\nidle = "{request.param}"\nqueue_capacity = 20000\n')
     prefix = "nav/tagship"
     daemon = Daemon(toml)
     listener = Listener(port, prefix)

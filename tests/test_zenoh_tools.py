@@ -5,6 +5,7 @@ puts). Process tests start a Python router, recorders and publishers (tests/zeno
 free 127.0.0.1 ports and end each of them by PID.
 """
 
+import base64
 import json
 import math
 import os
@@ -29,7 +30,8 @@ from navfilter.adapters.zenoh.keys import (JSON_VALUE_NAMES, KeyKind, alive_key,
                                            decode_json_measurement, health_key, json_key, nmea_key, nmea_out_key,
                                            source_of, state_key, vessel_prefix)
 from navfilter.adapters.zenoh.player import play, read_events, sentence_source
-from navfilter.adapters.zenoh.recorder import (HEALTH_TOPIC, NMEA_OUT_TOPIC, STATE_TOPIC, record, recover)
+from navfilter.adapters.zenoh.recorder import (HEALTH_TOPIC, NMEA_OUT_TOPIC, STATE_TOPIC, UNPARSED_TOPIC, record,
+                                               recover)
 from navfilter.adapters.zenoh.session import loopback_config, open_session
 from navfilter.core import measurement
 from navfilter.core.measurement import Kind
@@ -240,7 +242,14 @@ def test_recorder_maps_every_key_and_counts_bad_payloads(session, tmp_path):
     by_topic = {}
     for m in messages:
         by_topic.setdefault(m.topic, []).append(m)
-    assert sorted(by_topic) == sorted(["/nmea/gyro1", "/json/steer", STATE_TOPIC, HEALTH_TOPIC, NMEA_OUT_TOPIC])
+    assert sorted(by_topic) == sorted(["/nmea/gyro1", "/json/steer", STATE_TOPIC, HEALTH_TOPIC, NMEA_OUT_TOPIC,
+                                       UNPARSED_TOPIC])
+    # every bad payload is kept as it came (the bad TAG line, the non-ASCII bytes, the two bad JSON objects)
+    raw = {(m.data["key"], base64.b64decode(m.data["payload_base64"])) for m in by_topic[UNPARSED_TOPIC]}
+    assert raw == {(nmea_key(PREFIX, "gyro1"), b"\\s:x,c:1*00\\$HEHDT,1.0,T*2F"),
+                   (nmea_key(PREFIX, "gyro1"), b"\xff\xfe$GP"),
+                   (json_key(PREFIX, "steer"), b'{"kind":"rudder","values":{"rudder_deg":5}}'),
+                   (state_key(PREFIX), b"[1]")}
     tagged_line, plain_line = by_topic["/nmea/gyro1"]
     assert tagged_line.data["line"] == hdt and plain_line.data["line"] == rot
     assert tagged_line.data["t_meas"] == T0 + 0.5 and tagged_line.publish_time_s == pytest.approx(T0 + 0.5)

@@ -13,6 +13,7 @@ health                     output     JSON health report
 nmea/out                   output     NMEA 0183 text the filter emits (so ``out`` is no input source)
 config                     queryable  JSON of the running configuration
 alive/<node>               token      liveliness token of a running node
+daemon/<zid>               token      liveliness token of the daemon's session (its zenoh id): one per prefix
 =========================  =========  =================================================================
 
 Key parts (vessel, source, node) must be non-empty printable ASCII without whitespace or any of
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from enum import Enum
 from typing import Mapping
 
@@ -45,6 +47,7 @@ class KeyKind(str, Enum):
     NMEA_OUT = "nmea_out"
     CONFIG = "config"
     ALIVE = "alive"
+    DAEMON = "daemon"
 
 
 JSON_VALUE_NAMES: Mapping[Kind, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -135,6 +138,16 @@ def alive_key(prefix: str, node: str) -> str:
     return f"{check_prefix(prefix)}/alive/{check_part(node, 'node')}"
 
 
+def daemon_key(prefix: str, zid: str) -> str:
+    """Liveliness token key ``nav/<vessel>/daemon/<zid>`` of the daemon whose session has zenoh id ``zid``."""
+    return f"{check_prefix(prefix)}/daemon/{check_part(zid, 'zenoh id')}"
+
+
+def daemon_selector(prefix: str) -> str:
+    """Selector of every daemon token of a vessel: ``nav/<vessel>/daemon/*``."""
+    return f"{check_prefix(prefix)}/daemon/*"
+
+
 def source_of(key: str, prefix: str | None = None) -> tuple[KeyKind, str | None]:
     """What a concrete key carries and its source (or node): ``(KeyKind.NMEA, "gps1")``.
 
@@ -151,10 +164,11 @@ def source_of(key: str, prefix: str | None = None) -> tuple[KeyKind, str | None]
         return KeyKind.NMEA_OUT, None
     if len(rest) == 1 and rest[0] in (KeyKind.STATE.value, KeyKind.HEALTH.value, KeyKind.CONFIG.value):
         return KeyKind(rest[0]), None
-    if len(rest) == 2 and rest[0] in (KeyKind.NMEA.value, KeyKind.JSON.value, KeyKind.ALIVE.value):
+    if len(rest) == 2 and rest[0] in (KeyKind.NMEA.value, KeyKind.JSON.value, KeyKind.ALIVE.value,
+                                      KeyKind.DAEMON.value):
         return KeyKind(rest[0]), check_part(rest[1], "source")
     raise ValueError(f"key {key!r} is none of nmea/<source>, json/<source>, state, health, nmea/out, "
-                     f"config, alive/<node>")
+                     f"config, alive/<node>, daemon/<zid>")
 
 
 def _number(name: str, value) -> float:
@@ -163,12 +177,54 @@ def _number(name: str, value) -> float:
     return float(value)
 
 
+_BRACKET_STEP = [0] * 256
+_BRACKET_STEP[ord("[")] = _BRACKET_STEP[ord("{")] = 1
+_BRACKET_STEP[ord("]")] = _BRACKET_STEP[ord("}")] = -1
+_NOT_BRACKETS = bytes(b for b in range(256) if not _BRACKET_STEP[b])
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+MAX_JSON_DEPTH = 32
+"""Nesting depth of arrays and objects a JSON payload may have: a JsonMeasurement needs 2, a health report 4.
+Deeper input is refused before ``json.loads``, whose recursion it would otherwise exhaust (RecursionError)."""
+
+
+def json_depth(payload: bytes | str) -> int:
+    """The deepest nesting of arrays and objects in ``payload``, brackets inside strings not counted.
+
+    A scan without recursion, in C loops but for the fold over the brackets; a payload with fewer brackets
+    than the limit skips even that (``json_too_deep``)."""
+    data = payload.encode("utf-8", "surrogatepass") if isinstance(payload, str) else bytes(payload)
+    brackets = data.translate(None, _NOT_BRACKETS)
+    if b'"' in data and brackets:
+        brackets = _JSON_STRING.sub(b"", data).translate(None, _NOT_BRACKETS)
+    depth = deepest = 0
+    for step in map(_BRACKET_STEP.__getitem__, brackets):
+        depth += step
+        deepest = depth if depth > deepest else deepest
+    return deepest
+
+
+def json_too_deep(payload: bytes | str, max_depth: int = MAX_JSON_DEPTH) -> bool:
+    """Whether ``payload`` nests arrays and objects deeper than ``max_depth`` (O(n), no recursion)."""
+    return payload.count(b"[" if isinstance(payload, bytes) else "[") + payload.count(
+        b"{" if isinstance(payload, bytes) else "{") > max_depth and json_depth(payload) > max_depth
+
+
+def loads_bounded(payload: bytes | str, max_depth: int = MAX_JSON_DEPTH):
+    """``json.loads`` of a payload no deeper than ``max_depth``; ValueError (``json_too_deep: ...``) otherwise,
+    so no payload can raise RecursionError."""
+    if json_too_deep(payload, max_depth):
+        raise ValueError(f"json_too_deep: payload nests deeper than {max_depth} levels")
+    return json.loads(payload)
+
+
 def decode_json_measurement(payload: bytes | str, source: str, t_arrival_s: float) -> Measurement:
     """A ``navfilter.JsonMeasurement`` payload (navfilter/schemas, docs/zenoh.md) as a Measurement.
 
     ``t_meas`` defaults to the arrival time. Value names must be those of the kind
     (JSON_VALUE_NAMES: SI units, radians); headings, COG, wind angle and longitude are wrapped
     to (-pi, pi], latitude must lie in [-pi/2, pi/2], flags must be 0 or 1. ValueError otherwise."""
+    if json_too_deep(payload):
+        raise ValueError(f"json_too_deep: payload nests deeper than {MAX_JSON_DEPTH} levels")
     try:
         obj = json.loads(payload)
     except (UnicodeDecodeError, json.JSONDecodeError) as err:

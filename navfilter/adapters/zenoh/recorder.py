@@ -10,12 +10,15 @@ json/<source>        /json/<source>                navfilter.JsonMeasurement (pa
 state                /navfilter/state              navfilter.State
 health               /navfilter/health             navfilter.Health
 nmea/out             /navfilter/nmea_out           navfilter.NmeaSentence (source ``out``)
+(any, undecodable)   /navfilter/unparsed           navfilter.RawSample: key, arrival, reason, base64
 ===================  ============================  =========================================
 
 Arrival time is the wall-clock time at which zenoh delivered the sample (taken in the
 subscriber callback); it is every message's log time. An NMEA line's measurement time is its
 TAG ``c:`` time, else its arrival time. A payload that cannot be decoded (not ASCII/UTF-8, a bad
-TAG block, JSON that is no object or no valid JsonMeasurement) is counted and skipped.
+TAG block, JSON that is no object, nested too deep or no valid JsonMeasurement; one bad line of an NMEA
+sample) is counted and kept as it came, base64 on ``/navfilter/unparsed``: recorded data is never lost, and
+no payload can stop the recorder.
 
 State and health use the bundled schema of that name, or an open object schema titled so while
 none is bundled.
@@ -27,6 +30,7 @@ SIGKILL loses at most the samples of the last interval; ``recover`` rewrites suc
 
 from __future__ import annotations
 
+import base64
 import json
 import queue
 import re
@@ -44,7 +48,8 @@ from navfilter.adapters.mcap.trial_log import (NMEA_SCHEMA_NAME, NMEA_TOPIC_PREF
                                                load_schema, read_metadata)
 from navfilter.adapters.nmea0183.decode import NmeaError, split_tag
 from navfilter.adapters.zenoh.keys import (JSON_MEASUREMENT_SCHEMA_NAME, NMEA_OUT_SOURCE, KeyKind, alive_key,
-                                           all_keys, check_prefix, decode_json_measurement, source_of)
+                                           all_keys, check_prefix, decode_json_measurement, loads_bounded,
+                                           source_of)
 
 JSON_TOPIC_PREFIX = "/json/"
 STATE_TOPIC = "/navfilter/state"
@@ -52,6 +57,13 @@ HEALTH_TOPIC = "/navfilter/health"
 NMEA_OUT_TOPIC = "/navfilter/nmea_out"
 STATE_SCHEMA_NAME = "navfilter.State"
 HEALTH_SCHEMA_NAME = "navfilter.Health"
+UNPARSED_TOPIC = "/navfilter/unparsed"
+RAW_SCHEMA_NAME = "navfilter.RawSample"
+_RAW_SCHEMA = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": RAW_SCHEMA_NAME, "type": "object",
+               "description": "a sample the recorder could not decode, kept as it came",
+               "properties": {"key": {"type": "string"}, "t_arrival": {"type": "number"},
+                              "reason": {"type": "string"}, "payload_base64": {"type": "string"}},
+               "required": ["key", "t_arrival", "reason", "payload_base64"]}
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
 _POLL_S = 0.05
 
@@ -83,11 +95,13 @@ def topic_schema(topic: str) -> str | None:
         return NMEA_SCHEMA_NAME
     if topic.startswith(JSON_TOPIC_PREFIX):
         return JSON_MEASUREMENT_SCHEMA_NAME
-    return {STATE_TOPIC: STATE_SCHEMA_NAME, HEALTH_TOPIC: HEALTH_SCHEMA_NAME}.get(topic)
+    return {STATE_TOPIC: STATE_SCHEMA_NAME, HEALTH_TOPIC: HEALTH_SCHEMA_NAME, UNPARSED_TOPIC: RAW_SCHEMA_NAME}.get(topic)
 
 
 def _schema(schema_name: str) -> dict:
     """The bundled schema, or an open object schema of that name while none is bundled."""
+    if schema_name == RAW_SCHEMA_NAME:
+        return _RAW_SCHEMA
     try:
         return load_schema(schema_name)
     except ValueError:
@@ -99,9 +113,22 @@ class _SampleWriter:
 
     def __init__(self, log: TrialLogWriter, prefix: str, stats: RecordStats):
         self._log, self._prefix, self.stats = log, prefix, stats
-        self._schemas = {name: _schema(name) for name in (STATE_SCHEMA_NAME, HEALTH_SCHEMA_NAME)}
+        self._schemas = {name: _schema(name) for name in (STATE_SCHEMA_NAME, HEALTH_SCHEMA_NAME, RAW_SCHEMA_NAME)}
 
     def write(self, t_arrival_s: float, key: str, payload: bytes) -> None:
+        """Record one sample; whatever it holds, it is recorded (raw when undecodable) and nothing is raised."""
+        try:
+            self._write(t_arrival_s, key, payload)
+        except Exception as err:  # noqa: BLE001 - a recorder that stops loses everything after it
+            self.stats.bad_payloads += 1
+            self._raw(t_arrival_s, key, payload, f"{type(err).__name__}: {err}"[:200])
+
+    def _raw(self, t_arrival_s: float, key: str, payload: bytes, reason: str) -> None:
+        self._log.add_json(UNPARSED_TOPIC, t_arrival_s, {
+            "key": key, "t_arrival": t_arrival_s, "reason": reason,
+            "payload_base64": base64.b64encode(payload).decode("ascii")}, RAW_SCHEMA_NAME, _RAW_SCHEMA)
+
+    def _write(self, t_arrival_s: float, key: str, payload: bytes) -> None:
         try:
             kind, name = source_of(key, self._prefix)
         except ValueError:
@@ -109,12 +136,12 @@ class _SampleWriter:
             return
         try:
             if kind in (KeyKind.NMEA, KeyKind.NMEA_OUT):
-                self._lines(kind, name, t_arrival_s, payload.decode("ascii"))
+                self._lines(key, kind, name, t_arrival_s, payload.decode("ascii"))
             elif kind is KeyKind.JSON:
                 decode_json_measurement(payload, name, t_arrival_s)
-                self._json(JSON_TOPIC_PREFIX + name, t_arrival_s, json.loads(payload), JSON_MEASUREMENT_SCHEMA_NAME)
+                self._json(JSON_TOPIC_PREFIX + name, t_arrival_s, loads_bounded(payload), JSON_MEASUREMENT_SCHEMA_NAME)
             elif kind in (KeyKind.STATE, KeyKind.HEALTH):
-                obj = json.loads(payload)
+                obj = loads_bounded(payload)
                 if not isinstance(obj, dict):
                     raise ValueError(f"{kind.value} payload must be a JSON object")
                 topic, schema = ((STATE_TOPIC, STATE_SCHEMA_NAME) if kind is KeyKind.STATE
@@ -122,10 +149,11 @@ class _SampleWriter:
                 self._json(topic, t_arrival_s, obj, schema)
             else:
                 self.stats.unknown_keys += 1
-        except ValueError:  # UnicodeDecodeError, JSONDecodeError, NmeaError, NaN in JSON
+        except ValueError as err:  # UnicodeDecodeError, JSONDecodeError, NmeaError, NaN in JSON, too deep
             self.stats.bad_payloads += 1
+            self._raw(t_arrival_s, key, payload, str(err)[:200])
 
-    def _lines(self, kind: KeyKind, source: str | None, t_arrival_s: float, text: str) -> None:
+    def _lines(self, key: str, kind: KeyKind, source: str | None, t_arrival_s: float, text: str) -> None:
         for line in _LINE_BREAK.split(text):
             if not line.strip():
                 continue
@@ -138,8 +166,9 @@ class _SampleWriter:
                     sent = {"source": NMEA_OUT_SOURCE, "t_meas": t_meas_s, "t_arrival": t_arrival_s, "line": line}
                     self._log.add_json(NMEA_OUT_TOPIC, t_arrival_s, sent, NMEA_SCHEMA_NAME)
                 self.stats.nmea_lines += 1
-            except (NmeaError, ValueError):
+            except (NmeaError, ValueError) as err:
                 self.stats.bad_payloads += 1
+                self._raw(t_arrival_s, key, line.encode("ascii"), str(err)[:200])
 
     def _json(self, topic: str, t_s: float, obj: dict, schema_name: str) -> None:
         self._log.add_json(topic, t_s, obj, schema_name, self._schemas.get(schema_name))
@@ -200,7 +229,7 @@ def recover(damaged_path: str | Path, out_path: str | Path) -> RecoverCounts:
     damaged = any(issubclass(w.category, TrialLogRecoveryWarning) for w in caught)
     written = skipped = 0
     with TrialLogWriter(out_path, {**metadata, "recovered_from": Path(damaged_path).name}) as log:
-        schemas = {name: _schema(name) for name in (STATE_SCHEMA_NAME, HEALTH_SCHEMA_NAME)}
+        schemas = {name: _schema(name) for name in (STATE_SCHEMA_NAME, HEALTH_SCHEMA_NAME, RAW_SCHEMA_NAME)}
         for message in messages:
             schema_name = topic_schema(message.topic)
             if message.topic.startswith(NMEA_TOPIC_PREFIX):
