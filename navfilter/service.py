@@ -112,6 +112,7 @@ class Daemon:
         self._fix_values: dict = {}
         self._started = clock()
         self._sources: set[str] = set()
+        self._suite_sources = frozenset(getattr(device, "source", None) for device in config.suite.devices().values())
         self._zid = str(session.info.zid())
         self._latest_health: bytes | None = None
         self._others: set[str] = set()
@@ -253,7 +254,7 @@ class Daemon:
         if payload is None:
             return self._refused(key, PAYLOAD_TOO_LARGE, f"payload longer than {config.max_payload_bytes} bytes")
         names = [source, *tag_sources(payload)] if kind is KeyKind.NMEA and b"\\" in payload else [source]
-        new = new_sources(self._sources, names, config.max_sources)
+        new = new_sources(self._sources, names, config.max_sources, self._suite_sources)
         if new is None:
             return self._refused(key, TOO_MANY_SOURCES, f"more than {config.max_sources} sources: {names[-1]!r}")
         if kind is KeyKind.JSON and json_too_deep(payload, config.max_json_depth):

@@ -9,7 +9,8 @@ without bound. Before a sample reaches the decoders it is refused, counted under
 * ``json_too_deep``: a JSON payload nesting arrays and objects deeper than ``[daemon] max_json_depth``
   (keys.json_too_deep, a scan without recursion);
 * ``too_many_sources``: it names a source (its key's, or a TAG ``s:``) beyond the first
-  ``[daemon] max_sources`` distinct ones the daemon has seen. Sources already seen keep working.
+  ``[daemon] max_sources`` distinct ones the daemon has seen. Sources already seen keep working, and the
+  sensor suite's own devices are always admitted (uncounted): a flood of names cannot lock them out.
 
 Health lists at most ``HEALTH_LIST_MAX`` entries per table (per-source filter health, per-key inputs): the
 ones not ``ok`` first, then the most recently heard, with a count of the rest.
@@ -25,7 +26,7 @@ PAYLOAD_TOO_LARGE = "payload_too_large"
 JSON_TOO_DEEP = "json_too_deep"
 TOO_MANY_SOURCES = "too_many_sources"
 MAX_SOURCES = 256  # distinct source names: a ship has tens of sensor streams
-HEALTH_LIST_MAX = 64  # entries of a per-source table in one health message (~250 B each: < 16 KB in all)
+HEALTH_LIST_MAX = 48  # entries of a per-source table in one health message (~240 B each: ~12 KB in all, < 16 KB)
 
 
 def tag_sources(payload: bytes) -> list[str]:
@@ -44,10 +45,12 @@ def tag_sources(payload: bytes) -> list[str]:
     return names
 
 
-def new_sources(known: set[str] | frozenset[str], names: Iterable[str], max_sources: int) -> set[str] | None:
-    """The names of ``names`` not yet ``known`` when admitting them keeps at most ``max_sources`` known
-    (possibly none); None when a sample with these names must be refused (``too_many_sources``)."""
-    new = {name for name in names if name not in known}
+def new_sources(known: set[str] | frozenset[str], names: Iterable[str], max_sources: int,
+                reserved: frozenset[str] = frozenset()) -> set[str] | None:
+    """The names of ``names`` neither ``known`` nor ``reserved`` (always admitted, never counted) when
+    admitting them keeps at most ``max_sources`` known (possibly none); None when a sample with these names
+    must be refused (``too_many_sources``)."""
+    new = {name for name in names if name not in known and name not in reserved}
     return new if len(known) + len(new) <= max_sources else None
 
 

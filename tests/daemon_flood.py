@@ -71,6 +71,7 @@ def _drive(daemon, port, prefix, events, seconds, flood_hz, sources) -> dict:
         while not all(p.matching_status.matching for p in [*pubs.values(), flood_pub]) and time.monotonic() < deadline:
             time.sleep(0.01)
         t_first, sent, flooded = events[0].t_s, [], 0
+        t_first_tag = split_tag(events[0].line).t_meas_s
         start = time.monotonic()
         rss = [_rss_mb(daemon.pid)]
         for event in events:
@@ -82,7 +83,7 @@ def _drive(daemon, port, prefix, events, seconds, flood_hz, sources) -> dict:
                 if now >= start + offset:
                     break
                 if flooded < (now - start) * flood_hz:
-                    t_tag = t_first + (now - start)
+                    t_tag = t_first_tag + (now - start)
                     flood_pub.put(encode.with_tag(f"F{flooded % sources}", t_tag, encode.hdt(0.5)) + "\r\n")
                     flooded += 1
                 else:
@@ -95,7 +96,7 @@ def _drive(daemon, port, prefix, events, seconds, flood_hz, sources) -> dict:
         os.kill(daemon.pid, signal.SIGTERM)
         daemon.wait(20)
         exit_s = time.monotonic() - t_sig
-    figures = _bench_figures(sent, received, rss, 1.0, seconds)
+    figures = _bench_figures(sent, received, rss, 0.0, seconds)  # rate 0: its "latency_1x" is the one phase
     d = last_health.get("daemon", {})
     return {"seconds": seconds, "flood_hz": flood_hz, "flood_lines": flooded, "distinct_sources": min(flooded, sources),
             "good_latency_ms": figures["latency_1x"], "states_received": figures["states_received"],

@@ -64,6 +64,7 @@ def test_source_cap_admits_known_sources_and_refuses_new_ones_beyond_the_maximum
     assert new_sources(known, ["GP01", "X"], 2) is None
     assert new_sources(known, ["X", "X"], 3) == {"X"}
     assert new_sources(known, ["X", "Y"], 3) is None and known == {"GP01", "HE01"}  # pure: nothing added
+    assert new_sources(known, ["VR01", "X"], 3, reserved=frozenset({"VR01"})) == {"X"}  # the suite's own
     lines = [encode.with_tag("a1", 1.0, encode.hdt(0.1)), encode.hdt(0.2), encode.with_tag("b2", 2.0, encode.rot(0.0))]
     assert tag_sources("\r\n".join(lines).encode()) == ["a1", "b2"]
 
@@ -236,13 +237,13 @@ def test_the_intake_refuses_oversized_deep_and_surplus_source_samples_and_health
         wait_until(lambda: gps.matching_status.matching and imu.matching_status.matching, 10, "daemon")
         gps.put(b"$GPTXT," + b"x" * 1_000_000)  # 1 MB
         imu.put(DEEP[:4000])
-        for i in range(100):  # 100 TAG sources on one key: 39 fit beside GP01
+        for i in range(100):  # 100 TAG sources on one key: 40 fit (GP01 is the suite's own, not counted)
             gps.put(encode.with_tag(f"S{i}", 1e9 + i, encode.hdt(0.1)) + "\r\n")
         wait_until(lambda: got and json.loads(got[-1])["counters"]["samples"] == 102, 10, "samples counted")
         final = json.loads(got[-1])
         assert final["decode_rejections"]["payload_too_large"] == 1
         assert final["decode_rejections"]["json_too_deep"] == 1
-        assert final["decode_rejections"]["too_many_sources"] == 61
+        assert final["decode_rejections"]["too_many_sources"] == 60
         assert final["daemon"]["sources_seen"] == 40 and final["daemon"]["dropped_backlog"] == 0
         assert final["daemon"]["backlog"] == 0 and final["daemon"]["zid"] == running.daemon._zid
     finally:
