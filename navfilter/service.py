@@ -243,7 +243,8 @@ class Daemon:
     def _refused(self, key: str, reason: str, detail: str) -> bool:
         """Count and log a sample refused at the intake (navfilter.service_intake); True when refused."""
         self.stream.counts.rejected[reason] += 1
-        if key in self.inputs:
+        if key in self.inputs:  # a key not yet known gets no entry: the refused ones could be many
+            self.inputs[key]["samples"] += 1
             self.inputs[key]["rejected"] += 1
         self._log_rejection(key, reason, detail)
         return True

@@ -226,6 +226,23 @@ def test_a_second_daemon_on_the_same_prefix_refuses_to_start_naming_the_first(ro
     assert not again.error
 
 
+def test_navfilter_run_refuses_a_prefix_held_by_another_daemon_with_exit_1_naming_it(tmp_path):
+    toml, client, port = write_configs(tmp_path, "twinship", "measurement")
+    second_toml = tmp_path / "second.toml"
+    second_toml.write_text(toml.read_text().replace('config = "zenoh.json5"', 'config = "client.json5"'))
+    first = Daemon(toml)
+    try:
+        zid = next(e["zid"] for e in first.logs if e["event"] == "ready")
+        second = navfilter("run", "--config", second_toml)
+        _, err = second.communicate(timeout=30)
+        assert second.returncode == 1
+        lines = [json.loads(line) for line in err.splitlines()]
+        assert [e["event"] for e in lines] == ["failed"] and zid in lines[0]["error"]
+        assert first.proc.poll() is None  # the first one serves on
+    finally:
+        assert end(first.proc) == 0
+
+
 def test_the_intake_refuses_oversized_deep_and_surplus_source_samples_and_health_stays_compact(router):
     running = Running(router, "bounded", max_payload_bytes=4096, max_sources=40)
     client = open_session(loopback_config("client", connect_port=router))
