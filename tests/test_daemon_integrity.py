@@ -17,8 +17,8 @@ import zenoh
 
 from navfilter.adapters.mcap.trial_log import TrialLogWriter, iter_messages
 from navfilter.adapters.nmea0183 import encode
-from navfilter.adapters.zenoh.keys import (daemon_key, decode_json_measurement, health_key, json_depth, json_key,
-                                           json_too_deep, nmea_key)
+from navfilter.adapters.zenoh.keys import (daemon_key, decode_json_measurement, health_key, json_key, json_too_deep,
+                                           nmea_key)
 from navfilter.adapters.zenoh.receivers import SleepingReceiver
 from navfilter.adapters.zenoh.recorder import UNPARSED_TOPIC, RecordStats, _SampleWriter
 from navfilter.adapters.zenoh.session import loopback_config, open_session
@@ -47,11 +47,12 @@ def nested(rng: random.Random, depth: int):
 
 def test_json_depth_is_the_nesting_of_the_parsed_value_and_never_recurses():
     rng = random.Random(18)
-    for depth in list(range(8)) + [31, 32, 33, 200]:
+    for depth in list(range(1, 8)) + [31, 32, 33, 200]:
         text = json.dumps(nested(rng, depth))
-        assert json_depth(text) == json_depth(text.encode()) == depth
-        assert json_too_deep(text, 32) == (depth > 32)
-    assert json_too_deep(DEEP) and json_too_deep(b"{" * 40 + b"}" * 40)
+        assert not json_too_deep(text, depth) and not json_too_deep(text.encode(), depth)
+        assert json_too_deep(text, depth - 1) and json_too_deep(text.encode(), depth - 1)
+    assert json_too_deep(DEEP) and json_too_deep(b"{" * 40 + b"}" * 40) and not json_too_deep(b"[]" * 30000)
+    assert not json_too_deep(b'{"a": "' + b"[" * 1000 + b'"}')  # brackets in a string
     with pytest.raises(RecursionError):
         json.loads(DEEP)  # what json_too_deep keeps from the decoders
     with pytest.raises(ValueError, match="json_too_deep"):
@@ -249,8 +250,9 @@ def test_the_intake_refuses_oversized_deep_and_surplus_source_samples_and_health
     try:
         got = []
         client.declare_subscriber(health_key("nav/bounded"), lambda s: got.append(s.payload.to_bytes()))
-        gps = client.declare_publisher(nmea_key("nav/bounded", "GP01"), congestion_control=zenoh.CongestionControl.BLOCK)
-        imu = client.declare_publisher(json_key("nav/bounded", "imu"), congestion_control=zenoh.CongestionControl.BLOCK)
+        block = dict(congestion_control=zenoh.CongestionControl.BLOCK)
+        gps = client.declare_publisher(nmea_key("nav/bounded", "GP01"), **block)
+        imu = client.declare_publisher(json_key("nav/bounded", "imu"), **block)
         wait_until(lambda: gps.matching_status.matching and imu.matching_status.matching, 10, "daemon")
         gps.put(b"$GPTXT," + b"x" * 1_000_000)  # 1 MB
         imu.put(DEEP[:4000])

@@ -28,6 +28,8 @@ import re
 from enum import Enum
 from typing import Mapping
 
+import numpy as np
+
 from navfilter.core.angles import wrap_pi
 from navfilter.core.measurement import Kind, Measurement
 
@@ -177,36 +179,30 @@ def _number(name: str, value) -> float:
     return float(value)
 
 
-_BRACKET_STEP = [0] * 256
-_BRACKET_STEP[ord("[")] = _BRACKET_STEP[ord("{")] = 1
-_BRACKET_STEP[ord("]")] = _BRACKET_STEP[ord("}")] = -1
-_NOT_BRACKETS = bytes(b for b in range(256) if not _BRACKET_STEP[b])
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
+_STEP = np.zeros(256, np.int32)
+_STEP[list(b"[{")], _STEP[list(b"]}")] = 1, -1
 _JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
 MAX_JSON_DEPTH = 32
 """Nesting depth of arrays and objects a JSON payload may have: a JsonMeasurement needs 2, a health report 4.
 Deeper input is refused before ``json.loads``, whose recursion it would otherwise exhaust (RecursionError)."""
 
 
-def json_depth(payload: bytes | str) -> int:
-    """The deepest nesting of arrays and objects in ``payload``, brackets inside strings not counted.
+def json_too_deep(payload: bytes | str, max_depth: int = MAX_JSON_DEPTH) -> bool:
+    """Whether ``payload`` nests arrays and objects deeper than ``max_depth``, brackets in strings not counted.
 
-    A scan without recursion, in C loops but for the fold over the brackets; a payload with fewer brackets
-    than the limit skips even that (``json_too_deep``)."""
+    Without recursion, in C loops: the strings and all but the brackets removed, the running sum of +1 per
+    opening and -1 per closing bracket; its maximum is the depth the parser would descend to, also in
+    unbalanced (invalid) JSON. A payload with no more brackets than ``max_depth`` needs no sum."""
     data = payload.encode("utf-8", "surrogatepass") if isinstance(payload, str) else bytes(payload)
     brackets = data.translate(None, _NOT_BRACKETS)
-    if b'"' in data and brackets:
+    if len(brackets) <= max_depth:
+        return False
+    if b'"' in data:
         brackets = _JSON_STRING.sub(b"", data).translate(None, _NOT_BRACKETS)
-    depth = deepest = 0
-    for step in map(_BRACKET_STEP.__getitem__, brackets):
-        depth += step
-        deepest = depth if depth > deepest else deepest
-    return deepest
-
-
-def json_too_deep(payload: bytes | str, max_depth: int = MAX_JSON_DEPTH) -> bool:
-    """Whether ``payload`` nests arrays and objects deeper than ``max_depth`` (O(n), no recursion)."""
-    return payload.count(b"[" if isinstance(payload, bytes) else "[") + payload.count(
-        b"{" if isinstance(payload, bytes) else "{") > max_depth and json_depth(payload) > max_depth
+    if len(brackets) <= max_depth:
+        return False
+    return int(_STEP[np.frombuffer(brackets, np.uint8)].cumsum().max()) > max_depth
 
 
 def loads_bounded(payload: bytes | str, max_depth: int = MAX_JSON_DEPTH):

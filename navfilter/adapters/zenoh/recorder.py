@@ -95,7 +95,8 @@ def topic_schema(topic: str) -> str | None:
         return NMEA_SCHEMA_NAME
     if topic.startswith(JSON_TOPIC_PREFIX):
         return JSON_MEASUREMENT_SCHEMA_NAME
-    return {STATE_TOPIC: STATE_SCHEMA_NAME, HEALTH_TOPIC: HEALTH_SCHEMA_NAME, UNPARSED_TOPIC: RAW_SCHEMA_NAME}.get(topic)
+    return {STATE_TOPIC: STATE_SCHEMA_NAME, HEALTH_TOPIC: HEALTH_SCHEMA_NAME,
+            UNPARSED_TOPIC: RAW_SCHEMA_NAME}.get(topic)
 
 
 def _schema(schema_name: str) -> dict:
