@@ -227,6 +227,33 @@ def test_a_second_daemon_on_the_same_prefix_refuses_to_start_naming_the_first(ro
     assert not again.error
 
 
+@pytest.mark.parametrize("rival_zid, withdraws", [("0" * 32, True), ("f" * 32, False)])
+def test_of_two_daemons_started_at_once_the_greater_zenoh_id_withdraws(router, monkeypatch, rival_zid, withdraws):
+    """The race: neither saw the other before declaring its token (the first look is made to see nothing);
+    the look after it finds the rival's token, a real one on the router."""
+    import navfilter.service as service
+
+    rival = open_session(loopback_config("client", connect_port=router))
+    token = rival.liveliness().declare_token(daemon_key("nav/race", rival_zid))
+    looks, real = [], service.other_daemons
+
+    def racing(*args):
+        looks.append(args)
+        return [] if len(looks) == 1 else real(*args)
+    monkeypatch.setattr(service, "other_daemons", racing)
+    try:
+        late = Running(router, "race")
+        late.stop()
+    finally:
+        token.undeclare()
+        rival.close()
+    assert len(looks) == 2
+    if withdraws:
+        assert len(late.error) == 1 and isinstance(late.error[0], SecondDaemon) and rival_zid in str(late.error[0])
+    else:
+        assert not late.error and '"second_daemon"' not in late.log.getvalue()  # it was there before the watch
+
+
 def test_navfilter_run_refuses_a_prefix_held_by_another_daemon_with_exit_1_naming_it(tmp_path):
     toml, client, port = write_configs(tmp_path, "twinship", "measurement")
     second_toml = tmp_path / "second.toml"
