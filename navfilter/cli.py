@@ -122,9 +122,12 @@ def _add_ship_tools(sub):
 
 
 def _add_healthcheck(sub):
-    p = sub.add_parser("healthcheck", help="exit 0 if the daemon's health key reports a usable solution")
+    p = sub.add_parser("healthcheck", help="exit 0 if the vessel's one daemon reports a fresh, usable solution, else 1")
     add_tool_args(p)
     p.add_argument("--timeout", type=POSITIVE, help="s to wait for a health report (default: the check's)")
+    p.add_argument("--grace", type=POSITIVE, help="s after the daemon's start in which not_initialised is healthy "
+                                                  "(default: the check's)")
+    p.add_argument("--stale-periods", type=POSITIVE, help="health periods a report may be old (default: the check's)")
     p.add_argument("--require-full", action="store_true", help="anything but mode full is unhealthy")
 
 
@@ -312,7 +315,8 @@ def cmd_identify(args) -> int:
 def cmd_healthcheck(args) -> int:
     from navfilter.healthcheck import healthcheck
 
-    return healthcheck(args.zenoh, args.vessel, require_full=args.require_full, **given(args, timeout="timeout_s"))
+    return healthcheck(args.zenoh, args.vessel, require_full=args.require_full,
+                       **given(args, timeout="timeout_s", grace="grace_s", stale_periods="stale_periods"))
 
 
 def cmd_bench(args) -> int:

@@ -10,6 +10,8 @@ SIGTERM/SIGINT stop them cleanly (exit 0).
 from __future__ import annotations
 
 import json
+import os
+import sys
 import time
 
 from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES
@@ -71,7 +73,11 @@ def cmd_run(args) -> int:
         message, code = describe(err, option_of=lambda _: "--config")
         log("error", "failed", error=message, exception=type(err).__name__)
         return code
-    return 0
+    # the session is closed and "stopped" logged: skip the interpreter's teardown (numba, scipy, zenoh: 0.2-0.8 s on
+    # a loaded host), so a SIGTERM ends the daemon process within 1 s as a supervisor expects
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def cmd_record(args) -> int:

@@ -18,6 +18,7 @@ then there are two tokens, or the real daemon is gone: unhealthy either way.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -61,8 +62,10 @@ def healthcheck(zenoh_config: Path, vessel: str, timeout_s: float = 5.0, require
     prefix = keys.vessel_prefix(vessel)
     try:
         session = open_session(zenoh_config)
-    except Exception as err:  # zenoh cannot open (no router reachable, bad config): unhealthy, said plainly
-        print(f"unhealthy: cannot open the zenoh session: {err}")
+    except Exception as err:  # zenoh cannot open (no router reachable, bad config): unhealthy, said in one line
+        from navfilter.errors import describe
+
+        print(f"navfilter healthcheck: unhealthy: {describe(err, zenoh_config)[0]}", file=sys.stderr)
         return UNHEALTHY
     try:
         tokens = sorted({str(r.ok.key_expr).rsplit("/", 1)[-1] for r in

@@ -375,5 +375,7 @@ class Daemon:
 def serve(config: ServiceConfig, stop: threading.Event, on_ready: Callable[[], None] | None = None,
           log: JsonLog | None = None) -> Counter:
     """Open the configured zenoh session (loopback policy checked), run a Daemon until ``stop``, close."""
-    with open_session(config.zenoh_config) as session:
+    log = log or JsonLog()
+    with open_session(config.zenoh_config, config.allow_network,
+                      on_warning=lambda exposure: log("warning", "network_exposure", exposure=exposure)) as session:
         return Daemon(config, session, log=log).run(stop, on_ready)

@@ -15,6 +15,7 @@ from pathlib import Path
 from navfilter.adapters.zenoh.keys import MAX_JSON_DEPTH, check_part, vessel_prefix
 from navfilter.adapters.zenoh.receivers import IDLE_STRATEGIES, MAX_PAYLOAD_BYTES, QUEUE_CAPACITY
 from navfilter.adapters.zenoh.session import load_config
+from navfilter.core.validate import ConfigError  # one home: the daemon, ship and sensor files raise the same
 from navfilter.config import load_sensor_suite, load_ship, read_toml
 from navfilter.core.filter.navigator import FilterOptions
 from navfilter.core.filter.stream import FUSION_DELAY_S
@@ -23,10 +24,6 @@ from navfilter.service_intake import MAX_SOURCES
 
 CLOCKS = ("arrival", "measurement")
 MODELS = ("auto", "kinematic")
-
-
-class ConfigError(ValueError):
-    """The daemon's TOML configuration is unusable; the message names the file, section and key."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +51,7 @@ class ServiceConfig:
     max_payload_bytes: int = MAX_PAYLOAD_BYTES
     max_json_depth: int = MAX_JSON_DEPTH
     max_sources: int = MAX_SOURCES
+    allow_network: bool = False  # [zenoh] allow_network: a LAN/TLS zenoh config, each exposure logged as a warning
 
     @property
     def prefix(self) -> str:
@@ -83,7 +81,7 @@ def _from_fields(*names: str) -> dict:
 
 _DEFAULTS = {
     "vessel": {"name": None, "ship": "zeefakkel", "sensors": "full"},
-    "zenoh": {"config": "zenoh.json5"},
+    "zenoh": {"config": "zenoh.json5"} | _from_fields("allow_network"),
     "filter": _from_fields("model", "clock", "fusion_delay_s") | {"datum_deg": None}
     | _from_fields("max_clock_offset_s"),
     "output": _from_fields("state_rate_hz", "health_rate_hz", "nmea_rate_hz"),
@@ -177,9 +175,12 @@ def _build_config(path: Path, data: dict) -> ServiceConfig:
     if not isinstance(merged["zenoh"]["config"], str):
         raise ConfigError(f"[zenoh] config must be a path string, got {merged['zenoh']['config']!r}")
     zenoh_path = base / merged["zenoh"]["config"]
+    allow_network = merged["zenoh"]["allow_network"]
+    if not isinstance(allow_network, bool):
+        raise ConfigError(f"[zenoh] allow_network must be true or false, got {allow_network!r}")
     try:
         ship, suite = load_ship(_file(base, vessel["ship"])), load_sensor_suite(_file(base, vessel["sensors"]))
-        load_config(zenoh_path)
+        load_config(zenoh_path, allow_network=allow_network)
     except (FileNotFoundError, ValueError) as err:
         raise ConfigError(str(err)) from None
     limits = {key: _whole(f"[daemon] {key}", merged["daemon"][key]) for key in _LIMITS}
@@ -187,4 +188,5 @@ def _build_config(path: Path, data: dict) -> ServiceConfig:
                          filt["clock"], _number("[filter] fusion_delay_s", filt["fusion_delay_s"], 0.0, 60.0, False),
                          datum, _number("[filter] max_clock_offset_s", filt["max_clock_offset_s"], 0.0),
                          rates["state_rate_hz"], rates["health_rate_hz"], rates["nmea_rate_hz"], timeouts,
-                         merged["daemon"]["idle"], str(path), **limits)
+                         merged["daemon"]["idle"], str(path), **limits,
+                         allow_network=allow_network)

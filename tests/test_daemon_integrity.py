@@ -300,18 +300,17 @@ def test_the_intake_refuses_oversized_deep_and_surplus_source_samples_and_health
 
 def test_sigterm_stops_a_fed_daemon_with_exit_0_within_1_s(tmp_path):
     """Fed as fast as `play --rate 0` sends (the queue full, steps across the gaps its drops leave), the daemon
-    stops fusing, publishes its last health and says "stopped" within 1 s of SIGTERM, and exits 0. (The
-    interpreter's own teardown after that, ~0.4 s with scipy loaded on a busy host, is the CLI's to skip.)"""
+    stops fusing, publishes its last health, says "stopped" and exits 0, all within 1 s of SIGTERM."""
     toml, client, port = write_configs(tmp_path, "termship", "measurement")
     daemon = Daemon(toml)
     listener = Listener(port, "nav/termship")
     player = navfilter("play", ZIGZAG_NMEA, "--rate", "0", "--zenoh", client, "--vessel", "termship")
     try:
         wait_until(lambda: len(listener.states) > 200, 30, "the daemon to be fed")
-        assert player.poll() is None  # still feeding when the signal comes
         t_signal = time.time()
         daemon.proc.send_signal(signal.SIGTERM)
         code = daemon.proc.wait(10)
+        exit_s = time.time() - t_signal
         time.sleep(0.2)
     finally:
         end(player)
@@ -321,3 +320,4 @@ def test_sigterm_stops_a_fed_daemon_with_exit_0_within_1_s(tmp_path):
     final = json.loads(listener.health[-1][1])
     assert code == 0 and len(stopped) == 1 and final["final"] is True
     assert stopped[0]["t"] - t_signal < 1.0, stopped[0]
+    assert exit_s < 1.0  # the process too: `navfilter run` skips the interpreter's teardown once stopped

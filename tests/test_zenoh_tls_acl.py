@@ -194,17 +194,13 @@ def test_a_node_without_a_certificate_of_the_ship_ca_cannot_connect(pki, rogue_p
 
 # ---- `navfilter run` and [zenoh] allow_network (loopback only: the exposure is a writable adminspace) ----
 
-def _service_has_allow_network() -> bool:
-    from navfilter import service
-    return "allow_network" in service._DEFAULTS["zenoh"]
-
-
-@pytest.mark.skipif(not _service_has_allow_network(), reason="[zenoh] allow_network not wired into navfilter.service")
 def test_navfilter_run_takes_a_network_config_only_when_the_operator_allows_it(tmp_path):
     import io
 
     from navfilter.adapters.zenoh.session import loopback_config
-    from navfilter.service import ConfigError, JsonLog, load_service_config, serve
+    from navfilter.service import serve
+    from navfilter.service_config import ConfigError, load_service_config
+    from navfilter.service_messages import JsonLog
 
     exposed = loopback_config("router", listen_port=_free_port())
     exposed["adminspace"] = {"enabled": True, "permissions": {"read": True, "write": True}}

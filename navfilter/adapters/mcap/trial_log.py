@@ -27,7 +27,6 @@ import struct
 import warnings
 import zlib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any, BinaryIO, Iterable, Iterator, Mapping
 
@@ -39,6 +38,8 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.stream_reader import CRCValidationError
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
+
+from navfilter import resources
 
 from .chunks import ChunkOverrunError, merged_chunks
 
@@ -78,11 +79,7 @@ class LogMessage:
 
 def load_schema(schema_name: str) -> dict:
     """Bundled JSON Schema (draft 2020-12) ``navfilter/schemas/<schema_name>.json``."""
-    resource = resources.files("navfilter").joinpath("schemas", f"{schema_name}.json")
-    try:
-        return json.loads(resource.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"no bundled JSON schema named {schema_name!r}") from None
+    return json.loads(resources.schema_path(schema_name).read_text(encoding="utf-8"))
 
 
 def _seconds_to_ns(t_s: float) -> int:

@@ -31,7 +31,6 @@ SIGKILL loses at most the samples of the last interval; ``recover`` rewrites suc
 from __future__ import annotations
 
 import base64
-import json
 import queue
 import re
 import threading
