@@ -1,0 +1,252 @@
+"""Change indication: the filter's estimate on bundled trials, committed as CSV and compared with tolerances.
+
+PX4's ekf2 ``change_indication/*.csv`` in this project's form (docs/testing.md): each bundled trial in
+TRIALS is replayed through the library's replay path (``run_replay``, the daemon's stream) and its
+estimate, decimated to one row per ``step_s``, is compared with ``tests/data/change-indication/<trial>.csv``;
+the health counters at the end (received, accepted and rejections per source, mean NIS) with
+``<trial>.health.csv``. Any behaviour change fails here and shows in review as a CSV diff.
+
+The tolerances sit between floating-point rounding and behaviour. Rounding (compiled kernels,
+another BLAS, reordered sums) moves values by ~1e-12 relative; fed through this filter, a 1e-12
+relative change of every measurement (one ulp in latitude and longitude) moved the estimate by at
+most 1.2e-9 m, 2e-11 m/s and 3e-12 rad on the zig-zag. The tolerances are three orders above that.
+The CSVs print one decimal place finer than the tolerance, so a rewrite after a pure rounding change
+flips a last digit in a few cells at most.
+
+Intended change: rewrite the files with ``NAVFILTER_REGEN_CHANGE_INDICATION=1 python -m pytest
+tests/test_change_indication.py`` (the tests then skip, saying so) and commit the CSV diff with the reason.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from navfilter.adapters.mcap.trial_log import read_metadata
+from navfilter.adapters.replay import run_replay
+from navfilter.config import load_sensor_suite, load_ship
+
+ROOT = Path(__file__).resolve().parent.parent
+REFERENCE_DIR = Path(__file__).resolve().parent / "data" / "change-indication"
+REGEN = os.environ.get("NAVFILTER_REGEN_CHANGE_INDICATION") == "1"
+HOW_TO_REGEN = ("if the change is intended, rewrite the files with NAVFILTER_REGEN_CHANGE_INDICATION=1 "
+                "python -m pytest tests/test_change_indication.py and commit the CSV diff with the reason "
+                "(docs/testing.md)")
+
+# Tolerances, SI: far above rounding (module docstring), far below any behaviour change.
+POSITION_M = 1e-6
+SPEED_MPS = 1e-7
+ANGLE_RAD = 1e-7
+RATE_RADPS = 1e-8
+SCALE = 1e-8  # the speed log's dimensionless scale-factor error
+TIME_S = 1e-6
+NIS_REL = 1e-7
+EARTH_RADIUS_M = 6.371e6  # only to express POSITION_M in degrees of latitude and longitude
+
+
+@dataclass(frozen=True)
+class Trial:
+    log: str  # file in replay/
+    step_s: float  # one reference row per step_s
+
+
+TRIALS = {
+    "zeefakkel-zigzag10": Trial("zeefakkel-zigzag10.mcap", 1.0),  # full suite: VRU, anemometer, torque
+    "mariner-turning35": Trial("mariner-turning35.mcap", 2.0),  # basic suite: VHW log, TSS1, no torque
+}
+
+
+@dataclass(frozen=True)
+class Column:
+    name: str  # CSV header, unit in the suffix
+    key: str  # Output.values key (SI)
+    factor: float  # CSV value = factor * SI value
+    decimals: int  # printed decimals: one finer than the tolerance
+    tolerance_si: float | None  # None: compared as text
+    angle: bool = False  # compared modulo 360 deg
+
+    @property
+    def tolerance(self) -> float:
+        return 0.0 if self.tolerance_si is None else self.tolerance_si * self.factor
+
+
+DEG = math.degrees(1.0)
+COLUMNS = (
+    Column("lat_deg", "lat_rad", DEG, 12, POSITION_M / EARTH_RADIUS_M),
+    Column("lon_deg", "lon_rad", DEG, 12, POSITION_M / EARTH_RADIUS_M),
+    Column("north_m", "north_m", 1.0, 7, POSITION_M),
+    Column("east_m", "east_m", 1.0, 7, POSITION_M),
+    Column("heading_deg", "heading_rad", DEG, 7, ANGLE_RAD, angle=True),
+    Column("sog_mps", "sog_mps", 1.0, 8, SPEED_MPS),
+    Column("cog_deg", "cog_rad", DEG, 7, ANGLE_RAD, angle=True),
+    Column("u_mps", "u_mps", 1.0, 8, SPEED_MPS),
+    Column("v_mps", "v_mps", 1.0, 8, SPEED_MPS),
+    Column("r_dps", "r_radps", DEG, 8, RATE_RADPS),
+    Column("heading_total_deg", "heading_total_rad", DEG, 7, ANGLE_RAD, angle=True),
+    Column("r_total_dps", "r_total_radps", DEG, 8, RATE_RADPS),
+    Column("wave_yaw_deg", "wave_yaw_rad", DEG, 7, ANGLE_RAD),
+    Column("current_n_mps", "current_n_mps", 1.0, 8, SPEED_MPS),
+    Column("current_e_mps", "current_e_mps", 1.0, 8, SPEED_MPS),
+    Column("roll_deg", "roll_rad", DEG, 7, ANGLE_RAD),
+    Column("pitch_deg", "pitch_rad", DEG, 7, ANGLE_RAD),
+    Column("heave_m", "heave_m", 1.0, 7, POSITION_M),
+    Column("wind_speed_mps", "wind_speed_mps", 1.0, 8, SPEED_MPS),
+    Column("wind_from_deg", "wind_from_rad", DEG, 7, ANGLE_RAD, angle=True),
+    Column("gps_bias_n_m", "gps_bias_n_m", 1.0, 7, POSITION_M),
+    Column("gps_bias_e_m", "gps_bias_e_m", 1.0, 7, POSITION_M),
+    Column("gyro_error_deg", "gyro_error_rad", DEG, 7, ANGLE_RAD),
+    Column("log_scale", "log_scale", 1.0, 9, SCALE),
+    Column("log_offset_u_mps", "log_offset_u_mps", 1.0, 8, SPEED_MPS),
+    Column("rudder_offset_deg", "rudder_offset_rad", DEG, 7, ANGLE_RAD),
+    Column("sigma_north_m", "sigma_north_m", 1.0, 7, POSITION_M),
+    Column("sigma_east_m", "sigma_east_m", 1.0, 7, POSITION_M),
+    Column("sigma_heading_deg", "sigma_heading_rad", DEG, 7, ANGLE_RAD),
+    Column("sigma_u_mps", "sigma_u_mps", 1.0, 8, SPEED_MPS),
+    Column("sigma_v_mps", "sigma_v_mps", 1.0, 8, SPEED_MPS),
+    Column("sigma_r_dps", "sigma_r_radps", DEG, 8, RATE_RADPS),
+    Column("sigma_current_mps", "sigma_current_mps", 1.0, 8, SPEED_MPS),
+    Column("time_since_fix_s", "time_since_fix_s", 1.0, 6, TIME_S),
+    Column("mode", "mode", 1.0, 0, None),
+    Column("process_model", "process_model", 1.0, 0, None),
+)
+HEALTH_COLUMNS = ("source", "kind", "status", "received", "accepted", "rejections", "mean_nis_per_dof")
+
+
+def replay(trial: Trial) -> tuple[list[dict], list[dict]]:
+    """(estimate rows, health rows) of a fresh replay, as the CSVs hold them (strings, full precision)."""
+    path = ROOT / "replay" / trial.log
+    meta = read_metadata(path)
+    outputs, navigator, _ = run_replay(path, load_ship(meta["ship_file"]), load_sensor_suite(meta["sensor_suite"]))
+    rows, next_s = [], None
+    for out in outputs:
+        if out.kind != "state" or (next_s is not None and out.t_s < next_s - 1e-6):
+            continue
+        next_s = (out.t_s if next_s is None else next_s) + trial.step_s
+        rows.append({"t": f"{out.t_s:.3f}"} | {c.name: _cell(c, out.values.get(c.key)) for c in COLUMNS})
+    health = []
+    for source, h in sorted(navigator.health_report()["sources"].items()):
+        nis = h["mean_nis_per_dof"]
+        health.append({"source": source, "kind": h["kind"], "status": h["status"], "received": str(h["received"]),
+                       "accepted": str(h["accepted"]),
+                       "rejections": ";".join(f"{k}={n}" for k, n in sorted(h["rejections"].items())),
+                       "mean_nis_per_dof": "" if nis is None else repr(float(nis))})
+    return rows, health
+
+
+def _cell(column: Column, value) -> str:
+    if value is None:
+        return ""
+    if column.tolerance_si is None:
+        return str(value)
+    return repr(column.factor * float(value))  # full precision; written rounded to column.decimals
+
+
+def write_csv(path: Path, header, rows: list[dict], decimals: dict[str, int]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        table = csv.DictWriter(f, header, lineterminator="\n")
+        table.writeheader()
+        for row in rows:
+            table.writerow({k: _rounded(v, decimals[k]) if v and k in decimals else v for k, v in row.items()})
+
+
+def _rounded(value: str, decimals: int) -> str:
+    text = f"{float(value):.{decimals}f}"
+    return text.lstrip("-") if float(text) == 0.0 else text  # no "-0.0" cells that flip sign with rounding
+
+
+def read_csv(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def estimate_differences(made: list[dict], reference: list[dict], columns=COLUMNS) -> list[str]:
+    """What differs beyond tolerance, one line per column: the largest |delta|, its time and the count."""
+    if [r["t"] for r in made] != [r["t"] for r in reference]:
+        return [f"rows: {len(made)} made, {len(reference)} in the reference; times differ from "
+                f"{next((a['t'], b['t']) for a, b in zip(made + [{'t': 'end'}], reference + [{'t': 'end'}]) if a['t'] != b['t'])}"]
+    problems = []
+    for c in columns:
+        worst, count = None, 0
+        for a, b in zip(made, reference):
+            x, y = a[c.name], b[c.name]
+            if c.tolerance_si is None or not x or not y:
+                delta = 0.0 if x == y else math.inf
+            else:
+                delta = float(x) - float(y)
+                if c.angle:
+                    delta = (delta + 180.0) % 360.0 - 180.0
+                delta = abs(delta)
+            if delta > c.tolerance:
+                count += 1
+                if worst is None or delta > worst[0]:
+                    worst = (delta, a["t"], x, y)
+        if worst:
+            delta, t, x, y = worst
+            problems.append(f"{c.name}: {count} rows beyond {c.tolerance:.3g}, largest |delta| {delta:.3g} at t={t} "
+                            f"(made {x!r}, reference {y!r})")
+    return problems
+
+
+def health_differences(made: list[dict], reference: list[dict]) -> list[str]:
+    problems = []
+    if [r["source"] for r in made] != [r["source"] for r in reference]:
+        return [f"sources: made {[r['source'] for r in made]}, reference {[r['source'] for r in reference]}"]
+    for a, b in zip(made, reference):
+        for k in HEALTH_COLUMNS[1:]:
+            x, y = a[k], b[k]
+            same = (x == y if k != "mean_nis_per_dof" or not x or not y
+                    else math.isclose(float(x), float(y), rel_tol=NIS_REL, abs_tol=1e-12))
+            if not same:
+                problems.append(f"{a['source']} {k}: made {x!r}, reference {y!r}")
+    return problems
+
+
+DECIMALS = {c.name: c.decimals for c in COLUMNS if c.tolerance_si is not None}
+
+
+@pytest.mark.parametrize("name", sorted(TRIALS))
+def test_estimate_on_the_bundled_trial_is_unchanged(name):
+    rows, health = replay(TRIALS[name])
+    estimate_path, health_path = REFERENCE_DIR / f"{name}.csv", REFERENCE_DIR / f"{name}.health.csv"
+    if REGEN:
+        write_csv(estimate_path, ["t"] + [c.name for c in COLUMNS], rows, DECIMALS)
+        write_csv(health_path, HEALTH_COLUMNS, health, {"mean_nis_per_dof": 10})
+        pytest.skip(f"rewrote {estimate_path.relative_to(ROOT)} and {health_path.relative_to(ROOT)}")
+    assert len(rows) > 100 and any(r["mode"] == "full" for r in rows)
+    problems = estimate_differences(rows, read_csv(estimate_path)) + health_differences(health, read_csv(health_path))
+    assert not problems, f"{name}: the filter's output changed ({HOW_TO_REGEN}):\n  " + "\n  ".join(problems)
+
+
+def test_comparison_absorbs_rounding_and_catches_a_change():
+    """The tolerances could fail: rounding-sized moves of every value pass, a move just beyond any one fails."""
+    reference = read_csv(REFERENCE_DIR / "zeefakkel-zigzag10.csv")
+
+    def moved(column: str, by, row: int = 100) -> list[dict]:
+        out = [dict(r) for r in reference]
+        out[row][column] = by(out[row][column])
+        return out
+
+    def rounding(k: str, v: str) -> str:  # 1e-12 relative; a few ulps in latitude and longitude
+        return repr(float(v) * (1.0 + (1e-15 if k in ("lat_deg", "lon_deg") else 1e-12))) if k in DECIMALS and v else v
+
+    rounded = [{k: rounding(k, v) for k, v in r.items()} for r in reference]
+    assert estimate_differences(rounded, reference) == []
+    for c in COLUMNS:
+        if c.tolerance_si is not None and reference[100][c.name]:
+            near = moved(c.name, lambda v: repr(float(v) + 0.5 * c.tolerance))
+            assert estimate_differences(near, reference, [c]) == []
+            (problem,) = estimate_differences(moved(c.name, lambda v: repr(float(v) + 2.0 * c.tolerance)), reference, [c])
+            assert problem.startswith(f"{c.name}: 1 rows beyond")
+    (problem,) = estimate_differences(moved("mode", lambda v: "dead_reckoning"), reference)
+    assert problem.startswith("mode:")
+    assert estimate_differences(reference[:-1], reference)[0].startswith("rows:")
+    health = read_csv(REFERENCE_DIR / "zeefakkel-zigzag10.health.csv")
+    changed = [dict(r) for r in health]
+    changed[0]["accepted"] = str(int(changed[0]["accepted"]) - 1)
+    assert health_differences(health, health) == [] and len(health_differences(changed, health)) == 1
