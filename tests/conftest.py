@@ -1,9 +1,37 @@
+import os
+import warnings
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from navfilter.config import load_ship
 
 SHIPS = ("zeefakkel", "mariner", "tanker356k")
+
+# The slow set (docs/testing.md): long statistical and soak runs that CI runs after the default set. Each keeps
+# a fast test of its capability in the default set (named here). Listed centrally, by node id (without the
+# parameter part: all parameters; with it: that one), so that the test files carry no bookkeeping. The sysid
+# acceptance tests carry their own @pytest.mark.slow. Durations: one full run on a loaded 2-core host.
+SLOW = {
+    "tests/test_service.py::test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_replay":
+        "18 s, 14 s of it real time; fast: test_filter_behaviour's stream stopping, test_service's live == replay",
+    "tests/test_service.py::test_short_soak_loses_nothing_on_must_deliver_keys[spin]":
+        "10 s real time; fast: the same soak with the default idle = sleep, live == replay with spin",
+    "tests/test_filter_behaviour.py::test_poor_start_converges[path1]":
+        "11.5 s: the 10-minute survey; fast: the same test on the zig-zag (path0)",
+    "tests/test_filter_fuzz.py::test_mutated_and_random_sentences_never_break_the_filter":
+        "7.6 s: 100 hypothesis examples through the filter; fast: test_bad_input_is_counted_and_never_produces_nan, "
+        "test_nmea_decode's fuzzing",
+}
+TEST_SETS = ("default", "slow", "all")
+
+
+def pytest_addoption(parser):
+    group = parser.getgroup("navfilter test sets (docs/testing.md)")
+    group.addoption("--slow", action="store_const", const="slow", dest="test_set",
+                    help="run the slow set only (CI runs it after the default set)")
+    group.addoption("--all", action="store_const", const="all", dest="test_set", help="run both sets")
 
 
 @pytest.fixture
@@ -14,3 +42,41 @@ def rng():
 @pytest.fixture(scope="session")
 def ships():
     return {name: load_ship(name) for name in SHIPS}
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest's own -m / -k selection, so that -m slow sees the marks
+def pytest_collection_modifyitems(config, items):
+    """Mark the SLOW tests, then keep the set asked for: --slow, --all or NAVFILTER_TEST_SET=default|slow|all
+    (default: the default set). An explicit -m expression or test named by node id (file::test) is run as asked."""
+    unmatched = set(SLOW)
+    for item in items:
+        for name in (item.nodeid, item.nodeid.split("[")[0]):
+            if name in SLOW:
+                item.add_marker(pytest.mark.slow)
+                unmatched.discard(name)
+    collected_files = {item.nodeid.split("::")[0] for item in items}
+    named = [arg for arg in config.args if "::" in arg]
+    for name in sorted(unmatched):
+        if name.split("::")[0] in collected_files and not named:
+            warnings.warn(pytest.PytestConfigWarning(f"tests/conftest.py SLOW names {name}, which is no test: "
+                                                     "renamed? (it now runs in the default set)"))
+    test_set = config.getoption("test_set") or os.environ.get("NAVFILTER_TEST_SET", "default")
+    if test_set not in TEST_SETS:
+        raise pytest.UsageError(f"NAVFILTER_TEST_SET={test_set!r}: expected one of {', '.join(TEST_SETS)}")
+    if test_set == "all" or config.getoption("markexpr"):
+        return
+    keep, deselected = [], []
+    for item in items:
+        wanted = (item.get_closest_marker("slow") is not None) == (test_set == "slow")
+        explicit = any(_names(arg, item) for arg in named)
+        (keep if wanted or explicit else deselected).append(item)
+    if deselected:
+        config.hook.pytest_deselected(items=deselected)
+        items[:] = keep
+
+
+def _names(arg: str, item) -> bool:
+    """Whether a command-line argument ``path::name`` or ``path::name[param]`` names this item."""
+    path, _, rest = arg.partition("::")
+    name = rest.split("::")[-1]
+    return Path(path).resolve() == Path(item.path).resolve() and name in (item.name, item.originalname)

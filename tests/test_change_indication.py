@@ -22,14 +22,23 @@ from __future__ import annotations
 import csv
 import math
 import os
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from navfilter.adapters import sysid_io
+from navfilter.adapters.bench_identify import PARTICULARS, known_windage
 from navfilter.adapters.mcap.trial_log import read_metadata
 from navfilter.adapters.replay import run_replay
+from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship
+from navfilter.core.sim import scenario
+from navfilter.core.sysid import identify, regressors
+from navfilter.core.sysid.signals import TrialData
+from navfilter.core.sysid.smoother import SmoothedTrial
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE_DIR = Path(__file__).resolve().parent / "data" / "change-indication"
@@ -250,3 +259,79 @@ def test_comparison_absorbs_rounding_and_catches_a_change():
     changed = [dict(r) for r in health]
     changed[0]["accepted"] = str(int(changed[0]["accepted"]) - 1)
     assert health_differences(health, health) == [] and len(health_differences(changed, health)) == 1
+
+
+# ---------------------------------------------------------------- fast variants of slow tests
+# The identification's acceptance tests (test_sysid.py, a simulated day of nine trials for two ships) are in the
+# slow set; these keep the identification's file route and its first step in the default set.
+
+
+def _square_trial(current_ne, log_offset_u, log_scale, rudder_offset_rad) -> TrialData:
+    """Four straight 200 s legs at 30, 120, 210 and 300 deg joined by 30 s turns (1 Hz), noise free: the ship
+    moves through the water at 4.6, 3.2, 4.0 and 2.8 m/s ahead (a speed per leg, so that the log's scale and
+    offset separate) and 0.05 m/s to starboard; the ground velocity adds the current;
+    the log reads (w + b) / (1 - k) (identify_square's model g - z = R^T c - b - k z, with g = w + R^T c); the
+    rudder holds the offset plus a leg-by-leg wind helm that cancels over the four legs."""
+    leg_s, turn_s = 200, 30
+    rate = math.radians(90.0) / turn_s
+    r = np.concatenate([np.zeros(leg_s)] + [np.r_[np.full(turn_s, rate), np.zeros(leg_s)] for _ in range(3)])
+    t = np.arange(len(r), dtype=float)
+    heading = math.radians(30.0) + np.concatenate([[0.0], np.cumsum(r[:-1])])
+    leg = np.minimum(t // (leg_s + turn_s), 3).astype(int)
+    u, v = np.array([4.6, 3.2, 4.0, 2.8])[leg], np.full_like(t, 0.05)
+    ch, sh = np.cos(heading), np.sin(heading)
+    vn, ve = ch * u - sh * v + current_ne[0], sh * u + ch * v + current_ne[1]
+    helm = np.array([0.3, -0.2, -0.3, 0.2])[leg] * math.pi / 180.0
+    zero = np.zeros_like(t)
+    smoothed = SmoothedTrial(t_s=t, north_m=np.cumsum(vn), east_m=np.cumsum(ve), heading_rad=heading,
+                             velocity_north_mps=vn, velocity_east_mps=ve, accel_north_mps2=np.gradient(vn, t),
+                             accel_east_mps2=np.gradient(ve, t), r_rad_s=r, r_dot_rad_s2=np.gradient(r, t),
+                             roll_rad=zero, rudder_rad=rudder_offset_rad + helm, rps=zero + 3.0, pitch_ratio=zero,
+                             torque_nm=zero, log_longitudinal_mps=(u + log_offset_u) / (1.0 - log_scale),
+                             log_transverse_mps=np.full_like(t, np.nan), gyro_error_rad=zero)
+    return TrialData("square", "square", smoothed)
+
+
+def test_square_step_gives_the_current_log_errors_and_rudder_offset_it_was_built_with():
+    """Fast stand-in for test_sysid's square acceptance test: step 1 on a noise-free square."""
+    current = (0.4 * math.cos(math.radians(45.0)), 0.4 * math.sin(math.radians(45.0)))
+    step = identify.identify_square([_square_trial(current, 0.05, 0.02, math.radians(0.5))], 0.25, 20.0)
+    values = step.values
+    assert values["straight_legs"] == 4
+    assert math.hypot(values["current_north"] - current[0], values["current_east"] - current[1]) < 1e-3
+    assert values["log_offset_u"] == pytest.approx(0.05, abs=1e-3)
+    assert values["log_scale"] == pytest.approx(0.02, abs=1e-3)
+    assert math.degrees(values["rudder_offset_rad"]) == pytest.approx(0.5, abs=1e-3)
+
+
+def test_identification_from_a_trial_log_writes_the_ship_file_and_the_report(tmp_path):
+    """Fast stand-in for test_sysid's report and accuracy acceptance tests: one calm 10/10 zig-zag MCAP with a
+    0.4 m/s current through sysid_io.identify, from an empirical template to the identified TOML and the report."""
+    ship, suite = load_ship("zeefakkel"), load_sensor_suite("full")
+    setup = scenario.TrialSetup(ship_name="zeefakkel", trial="zigzag", rudder_rad=math.radians(10.0),
+                                current=(0.4, math.radians(45.0)), seed=3)
+    log = tmp_path / "zigzag.mcap"
+    events, metadata = scenario.build(ship, suite, setup)
+    write_trial(events, suite, metadata, log)
+    particulars = PARTICULARS["zeefakkel"]
+    template_path = tmp_path / "empirical.toml"
+    sysid_io.from_particulars(*particulars[:8], template_path, propulsion_model=particulars[8],
+                              service_speed_mps=particulars[9], windage=known_windage("zeefakkel"))
+    result = sysid_io.identify([log], template_path, tmp_path / "identified.toml", report_dir=tmp_path / "report")
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "no square trial" in text and "no Williamson trial" in text
+    changed = 0
+    for step in result.identification.steps:
+        for fit in step.fits.values():
+            for c in fit.coefficients.values():
+                if not c.excited and " load " not in c.name:
+                    assert f"{c.name} not excited — {c.reason}" in text
+                elif c.excited and step.step == 4 and c.name in regressors.HULL_NAMES + regressors.RUDDER_NAMES:
+                    assert f"| {c.name} |" in text
+                    changed += regressors.coefficient(result.params, c.name) != regressors.coefficient(
+                        load_ship(template_path), c.name)
+    assert changed >= 5  # the zig-zag's yaw and sway terms are identified, not copied from the template
+    assert any(p.suffix == ".png" for p in (tmp_path / "report").iterdir())
+    identified = load_ship(tmp_path / "identified.toml")
+    assert identified.length_m == pytest.approx(particulars[1])
+    assert tomllib.loads(result.out_path.read_text())["hull"]["length_m"] == pytest.approx(particulars[1])
