@@ -9,12 +9,14 @@ the health counters at the end (received, accepted and rejections per source, me
 The tolerances sit between floating-point rounding and behaviour. Rounding (compiled kernels,
 another BLAS, reordered sums) moves values by ~1e-12 relative; fed through this filter, a 1e-12
 relative change of every measurement (one ulp in latitude and longitude) moved the estimate by at
-most 1.2e-9 m, 2e-11 m/s and 3e-12 rad on the zig-zag. The tolerances are three orders above that.
+most 2.1e-9 m, 2e-11 m/s and 3e-12 rad on the zig-zag. The tolerances are three orders above that.
 The CSVs print one decimal place finer than the tolerance, so a rewrite after a pure rounding change
 flips a last digit in a few cells at most.
 
 Intended change: rewrite the files with ``NAVFILTER_REGEN_CHANGE_INDICATION=1 python -m pytest
 tests/test_change_indication.py`` (the tests then skip, saying so) and commit the CSV diff with the reason.
+
+The file ends with fast stand-ins for slow tests whose capability no other default test covers.
 """
 
 from __future__ import annotations
