@@ -178,9 +178,11 @@ def read_csv(path: Path) -> list[dict]:
 
 def estimate_differences(made: list[dict], reference: list[dict], columns=COLUMNS) -> list[str]:
     """What differs beyond tolerance, one line per column: the largest |delta|, its time and the count."""
-    if [r["t"] for r in made] != [r["t"] for r in reference]:
-        return [f"rows: {len(made)} made, {len(reference)} in the reference; times differ from "
-                f"{next((a['t'], b['t']) for a, b in zip(made + [{'t': 'end'}], reference + [{'t': 'end'}]) if a['t'] != b['t'])}"]
+    made_t, reference_t = [r["t"] for r in made] + ["end"], [r["t"] for r in reference] + ["end"]
+    if made_t != reference_t:
+        first = next((a, b) for a, b in zip(made_t, reference_t) if a != b)
+        return [f"rows: {len(made)} made, {len(reference)} in the reference; first different time (made, reference) "
+                f"{first}"]
     problems = []
     for c in columns:
         worst, count = None, 0
@@ -252,7 +254,8 @@ def test_comparison_absorbs_rounding_and_catches_a_change():
         if c.tolerance_si is not None and reference[100][c.name]:
             near = moved(c.name, lambda v: repr(float(v) + 0.5 * c.tolerance))
             assert estimate_differences(near, reference, [c]) == []
-            (problem,) = estimate_differences(moved(c.name, lambda v: repr(float(v) + 2.0 * c.tolerance)), reference, [c])
+            beyond = moved(c.name, lambda v: repr(float(v) + 2.0 * c.tolerance))
+            (problem,) = estimate_differences(beyond, reference, [c])
             assert problem.startswith(f"{c.name}: 1 rows beyond")
     (problem,) = estimate_differences(moved("mode", lambda v: "dead_reckoning"), reference)
     assert problem.startswith("mode:")
