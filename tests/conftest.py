@@ -16,10 +16,14 @@ SHIPS = ("zeefakkel", "mariner", "tanker356k")
 SLOW = {
     "tests/test_service.py::test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_replay":
         "18 s, 14 s of it real time; fast: test_filter_behaviour's stream stopping, test_service's live == replay",
-    "tests/test_service.py::test_short_soak_loses_nothing_on_must_deliver_keys[spin]":
-        "10 s real time; fast: the same soak with the default idle = sleep, live == replay with spin",
+    "tests/test_service.py::test_short_soak_loses_nothing_on_must_deliver_keys":
+        "2 x 10 s real time (idle = sleep, spin); fast: test_service's live == replay with both idles (every state "
+        "delivered, exact), garbage counted with the daemon alive, NMEA out following the states",
     "tests/test_filter_behaviour.py::test_poor_start_converges[path1]":
         "11.5 s: the 10-minute survey; fast: the same test on the zig-zag (path0)",
+    "tests/test_nmea_decode.py::test_random_tss1_only_raises_nmea_error":
+        "3 s: Hypothesis from_regex records; fast: test_tss1_published_example_and_signs and its bad records, "
+        "the other decoder fuzz tests",
     "tests/test_filter_fuzz.py::test_mutated_and_random_sentences_never_break_the_filter":
         "7.6 s: 100 hypothesis examples through the filter; fast: test_bad_input_is_counted_and_never_produces_nan, "
         "test_nmea_decode's fuzzing",
