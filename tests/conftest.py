@@ -11,8 +11,9 @@ SHIPS = ("zeefakkel", "mariner", "tanker356k")
 
 # The slow set (docs/testing.md): long statistical and soak runs that CI runs after the default set. Each keeps
 # a fast test of its capability in the default set (named here). Listed centrally, by node id (without the
-# parameter part: all parameters; with it: that one), so that the test files carry no bookkeeping. The sysid
-# acceptance tests carry their own @pytest.mark.slow. Durations: one full run on a loaded 2-core host.
+# parameter part: all parameters; with it: that one; a file alone: all its tests), so that the test files carry
+# no bookkeeping. The sysid acceptance tests carry their own @pytest.mark.slow. Durations: one full run on a
+# loaded 2-core host.
 SLOW = {
     "tests/test_service.py::test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_replay":
         "18 s, 14 s of it real time; fast: test_filter_behaviour's stream stopping, test_service's live == replay",
@@ -54,7 +55,7 @@ def pytest_collection_modifyitems(config, items):
     (default: the default set). An explicit -m expression or test named by node id (file::test) is run as asked."""
     unmatched = set(SLOW)
     for item in items:
-        for name in (item.nodeid, item.nodeid.split("[")[0]):
+        for name in (item.nodeid, item.nodeid.split("[")[0], item.nodeid.split("::")[0]):
             if name in SLOW:
                 item.add_marker(pytest.mark.slow)
                 unmatched.discard(name)
