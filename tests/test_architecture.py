@@ -15,8 +15,6 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = REPO / "navfilter"
 MAX_LINES = 400
-SPLIT_PENDING = {  # owned by other changes of issue 17; the test becomes a plain assertion once they land
-    "navfilter/core/filter/navigator.py", "navfilter/adapters/nmea0183/decode.py"}
 
 
 def module_name(path: Path) -> str:
@@ -97,18 +95,10 @@ def _cycle_through(graph: dict[str, set[str]], component: set[str]) -> list[str]
     raise AssertionError(f"{sorted(component)} is strongly connected, so a cycle exists")
 
 
-@pytest.mark.parametrize("relative", [
-    pytest.param(str(path.relative_to(REPO)), marks=pytest.mark.xfail(
-        strict=False, reason="split pending (issue 17)") if str(path.relative_to(REPO)) in SPLIT_PENDING else ())
-    for path in MODULES.values()])
+@pytest.mark.parametrize("relative", [str(path.relative_to(REPO)) for path in MODULES.values()])
 def test_every_module_is_under_400_lines(relative):
     lines = len((REPO / relative).read_text().splitlines())
     assert lines < MAX_LINES, f"{relative}: {lines} lines"
-
-
-def test_the_pending_splits_are_real_modules():
-    """The xfail list names files that exist, so it cannot silently cover a renamed module."""
-    assert all((REPO / relative).is_file() for relative in SPLIT_PENDING)
 
 
 def test_no_import_cycles_among_navfilter_modules():
