@@ -29,12 +29,9 @@ class S:
     """Indices into the state vector. Plain ints, not an IntEnum: on Python 3.11 every look-up of an enum
     member goes through the enum metaclass (~0.1 us), and the model reads ~60 of them per derivative."""
 
-    NORTH = 0
-    EAST = 1
-    HEADING = 2
-    U = 3
-    V = 4
-    R = 5
+    # the ship model's own states first, in its order (the process model copies its Jacobian block as is)
+    NORTH, EAST, HEADING = int(ShipState.NORTH), int(ShipState.EAST), int(ShipState.HEADING)
+    U, V, R = int(ShipState.U), int(ShipState.V), int(ShipState.R)
     CURRENT_N = 6
     CURRENT_E = 7
     GPS_BIAS_N = 8
@@ -63,9 +60,9 @@ STATE_GROUPS = {
 }
 
 
-assert all(getattr(S, n.name) == n.value for n in ShipState if n.value < 6), "S must start in ShipState order"
 SHIP_BLOCK = 6
 """The first SHIP_BLOCK states are the ship model's (ShipState order)."""
+assert (S.NORTH, S.EAST, S.HEADING, S.U, S.V, S.R) == tuple(range(SHIP_BLOCK)), "the ship block must lead the state"
 
 
 @dataclass
