@@ -256,7 +256,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from navfilter.adapters.evaluate_io import evaluate, format_table
+    from navfilter.reports.evaluation import evaluate, format_table
 
     estimates = {args.label: args.estimate} | dict(args.compare)
     trial_truth(args.truth, "--truth", "evaluate")

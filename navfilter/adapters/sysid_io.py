@@ -3,7 +3,7 @@
 ``from_particulars`` writes a complete first ship file from main particulars (the empirical route);
 ``identify`` reads trial MCAPs (NMEA sentences only, never the truth channel), runs Wulder's five
 steps (navfilter.core.sysid.identify) and writes the identified ship file plus a report
-(Markdown, JSON and PNG plots, navfilter.adapters.sysid_report) when ``report_dir`` is given.
+(Markdown, JSON and PNG plots, navfilter.reports.sysid) when ``report_dir`` is given.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from navfilter.core.sysid.regressors import HULL_NAMES, PROPULSION_NAMES, RUDDER
 from navfilter.core.sysid.signals import TrialData
 from navfilter.core.sysid.smoother import EMPTY, Installation, Series, TrialMeasurements, smooth_trial
 
-from .sysid_report import validation_figures, write_report
+from navfilter.reports.sysid import validation_figures, write_report
 
 Progress = Callable[[str, float], None]
 

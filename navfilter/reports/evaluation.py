@@ -2,7 +2,7 @@
 
 Baselines in the same table: raw GPS (each fix, lever arm removed with the true attitude, so the
 baseline is not handicapped), plus any further estimate files given with ``--compare``
-(e.g. the kinematic filter's replay). matplotlib is imported only here.
+(e.g. the kinematic filter's replay). The figures are drawn by navfilter.reports.plots.
 """
 
 from __future__ import annotations
@@ -17,8 +17,16 @@ from navfilter.adapters.mcap.trial_log import iter_messages, read_metadata, read
 from navfilter.adapters.nmea0183 import decode
 from navfilter.config import load_sensor_suite
 from navfilter.core import evaluation
+from navfilter.core.filter.navigator import FilterOptions
 from navfilter.core.geodesy import Datum
 from navfilter.core.sensors.gnss import antenna_offset_ne
+
+
+SETTLE_S = FilterOptions().alignment_s
+"""Statistics, NEES and spectra are of the estimate after the filter's alignment (its calibration states
+held from start-up); the figures show the alignment shaded and scale their axes to the settled errors."""
+PSD_UNITS = {"north": (1.0, "m"), "east": (1.0, "m"), "heading": (evaluation.QUANTITIES["heading"][3], "deg")}
+"""Scale from SI and unit the spectra are shown in (PSD in unit^2/Hz, band RMS in unit); report.json keeps SI."""
 
 
 def read_estimate(path: Path) -> tuple[dict[str, np.ndarray], dict]:
@@ -40,7 +48,8 @@ def read_estimate(path: Path) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def raw_gps_errors(trial: Path, truth: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Raw GGA fixes as a position estimate: error of each fix, lever arm removed with the true attitude."""
+    """Raw GGA fixes as a position estimate, decoded from the trial's NMEA channel: each fix moved to the
+    reference point (lever arm removed with the true attitude) and its error against the truth."""
     meta = read_metadata(trial)
     datum = Datum(math.radians(float(meta["datum_lat_deg"])), math.radians(float(meta["datum_lon_deg"])))
     suite = load_sensor_suite(meta.get("sensor_suite", "full"))
@@ -61,9 +70,10 @@ def raw_gps_errors(trial: Path, truth: dict[str, np.ndarray]) -> dict[str, np.nd
     ref = evaluation.aligned_truth(t, truth)
     offsets = np.array([antenna_offset_ne(lever, h, r, p)[0]
                         for h, r, p in zip(ref["heading_rad"], ref["roll_rad"], ref["pitch_rad"])])
-    en = np.array(north) - offsets[:, 0] - ref["lf_north_m"]
-    ee = np.array(east) - offsets[:, 1] - ref["lf_east_m"]
-    return {"t": t, "north": en, "east": ee, "position": np.hypot(en, ee)}
+    fix_n = np.array(north) - offsets[:, 0]
+    fix_e = np.array(east) - offsets[:, 1]
+    en, ee = fix_n - ref["lf_north_m"], fix_e - ref["lf_east_m"]
+    return {"t": t, "north": en, "east": ee, "position": np.hypot(en, ee), "fix_north_m": fix_n, "fix_east_m": fix_e}
 
 
 def evaluate(estimates: dict[str, Path], trial: Path, report_dir: Path | None = None) -> dict:
@@ -73,7 +83,7 @@ def evaluate(estimates: dict[str, Path], trial: Path, report_dir: Path | None = 
     for label, path in estimates.items():
         est, health = read_estimate(path)
         err = evaluation.errors(est, truth)
-        settled = est["t"] - est["t"][0] > 60.0  # after the alignment
+        settled = est["t"] - est["t"][0] > SETTLE_S
         rate = 1.0 / float(np.median(np.diff(est["t"])))
         nees = evaluation.nees(err, est)
         results[label] = {
@@ -112,58 +122,26 @@ def format_table(results: dict) -> str:
             lines.append(f"NIS/dof [{label}]: " + ", ".join(f"{k} {v:.2f}" for k, v in sorted(r["nis"].items())))
         for name, (f, p) in r["psd"].items():
             bands = evaluation.band_power(np.array(f), np.array(p))
-            text = ", ".join(f"{lo:g}-{hi:g} Hz {math.sqrt(max(v, 0)):.3g}" for lo, hi, v in bands if v > 0)
+            scale, unit = PSD_UNITS[name]
+            text = ", ".join(f"{lo:g}-{hi:g} Hz {math.sqrt(max(v, 0)) * scale:.3g} {unit}"
+                             for lo, hi, v in bands if v > 0)
             lines.append(f"error spectrum [{label}] {name}: rms per band {text}")
     return "\n".join(lines)
 
 
 def write_report(results: dict, gps: dict, truth: dict, out: Path, trial: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """report.md, report.json and the figures (track, errors, psd) in ``out``."""
+    from navfilter.reports import plots
 
     out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(7, 7))
-    ax.plot(truth["lf_east_m"], truth["lf_north_m"], "k-", lw=1, label="truth")
-    for label, r in results.items():
-        if r["_series"]:
-            est, _ = r["_series"]
-            ax.plot(est["east_m"], est["north_m"], lw=0.8, label=label)
-    ax.set_aspect("equal")
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.legend()
-    fig.savefig(out / "track.png", dpi=90)
-    plt.close(fig)
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    for label, r in results.items():
-        if not r["_series"]:
-            continue
-        est, err = r["_series"]
-        t = est["t"] - est["t"][0]
-        for a, (name, sigma, scale) in zip(axes, (("north", "sigma_north_m", 1.0), ("east", "sigma_east_m", 1.0),
-                                                  ("heading", "sigma_heading_rad", 180 / math.pi))):
-            line, = a.plot(t, err[name] * scale, lw=0.7, label=label)
-            a.fill_between(t, -2 * est[sigma] * scale, 2 * est[sigma] * scale, color=line.get_color(), alpha=0.15)
-            a.set_ylabel(f"{name} error" + (" [deg]" if name == "heading" else " [m]"))
-    axes[0].plot(gps["t"] - gps["t"][0], gps["north"], ".", ms=2, color="grey", label="raw GPS")
-    axes[0].legend()
-    axes[-1].set_xlabel("time [s]")
-    fig.savefig(out / "errors.png", dpi=90)
-    plt.close(fig)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-    for label, r in results.items():
-        for a, name in zip(axes, ("north", "east", "heading")):
-            if name in r["psd"]:
-                f, p = r["psd"][name]
-                a.loglog(f[1:], p[1:], lw=0.8, label=label)
-                a.set_title(f"PSD of {name} error")
-                a.set_xlabel("frequency [Hz]")
-    axes[0].legend()
-    fig.savefig(out / "psd.png", dpi=90)
-    plt.close(fig)
-    clean = {label: {k: v for k, v in r.items() if k != "_series"} for label, r in results.items()}
+    series = {label: r["_series"] for label, r in results.items() if r["_series"]}
+    spectra = {label: r["psd"] for label, r in results.items() if r["psd"]}
+    plots.track(series, gps, truth, out / "track.png")
+    plots.errors(series, gps, SETTLE_S, out / "errors.png")
+    plots.spectra(spectra, PSD_UNITS, SETTLE_S, out / "psd.png")
+    si = {"frequency": "Hz", "north": "m^2/Hz", "east": "m^2/Hz", "heading": "rad^2/Hz"}
+    clean = {label: {k: v for k, v in r.items() if k != "_series"} | ({"psd_units": si} if r["psd"] else {})
+             for label, r in results.items()}
     (out / "report.json").write_text(json.dumps(clean, indent=1))
     (out / "report.md").write_text(f"# Evaluation of {trial.name}\n\n```\n{format_table(results)}\n```\n\n"
                                    "![track](track.png)\n\n![errors](errors.png)\n\n![psd](psd.png)\n")

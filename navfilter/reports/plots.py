@@ -1,0 +1,145 @@
+"""The evaluation figures (navfilter evaluate --report): track, errors against time, error spectra.
+
+Drawn for a navigator: every axis labelled with its unit, every line, band and marker in a legend, the
+filter's alignment shaded and the axes scaled to the settled errors (the start-up sigma of tens of
+degrees would flatten the rest), and a track whose extent shows the manoeuvre. matplotlib is imported
+inside the functions, so importing this module loads nothing heavy.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+ELONGATED = 4.0
+"""A track whose bounding box is longer than this many times its width (a zig-zag, a straight run) is drawn
+along and across its base course, the cross-track axis stretched so the manoeuvre fills the panel; a
+rounder one (a turning circle, a Williamson turn) as a chart, north up at equal scale."""
+ROBUST_PERCENTILE = 99.0
+"""The error panels' y range covers this percentile of the settled |error| and 2 sigma (plus a margin)."""
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _base_course(north: np.ndarray, east: np.ndarray) -> float:
+    """Course from the first to the last truth point (rad, clockwise from north)."""
+    return math.atan2(east[-1] - east[0], north[-1] - north[0])
+
+
+def _along_across(north, east, origin, course) -> tuple[np.ndarray, np.ndarray]:
+    """Distance along the base course and to starboard of it (m)."""
+    dn, de = np.asarray(north) - origin[0], np.asarray(east) - origin[1]
+    c, s = math.cos(course), math.sin(course)
+    return dn * c + de * s, -dn * s + de * c
+
+
+def track(series: dict, gps: dict, truth: dict, path: Path) -> None:
+    """Truth, each estimate and the raw GPS fixes (at the reference point), in the extent of the track."""
+    plt = _pyplot()
+    north, east = np.asarray(truth["lf_north_m"]), np.asarray(truth["lf_east_m"])
+    lines = [("truth", north, east, dict(color="k", lw=1.2))]
+    lines += [(label, est["north_m"], est["east_m"], dict(lw=0.9, color=f"C{i}"))
+              for i, (label, (est, _)) in enumerate(series.items())]
+    height, width = np.ptp(north), np.ptp(east)
+    elongated = max(height, width) > ELONGATED * max(min(height, width), 1.0)
+    fig, ax = plt.subplots(figsize=(10, 5.5) if elongated else (7.5, 7), layout="constrained")
+    if elongated:
+        course, origin = _base_course(north, east), (north[0], east[0])
+        project = lambda n, e: _along_across(n, e, origin, course)  # noqa: E731
+    else:
+        project = lambda n, e: (np.asarray(e), np.asarray(n))  # noqa: E731
+    ax.plot(*project(gps["fix_north_m"], gps["fix_east_m"]), ".", ms=3, color="0.55",
+            label="raw GPS fixes (at the reference point)")
+    for label, n, e, style in lines:
+        ax.plot(*project(n, e), label=label, **style)
+    ax.plot(*project(north[:1], east[:1]), "k^", ms=7, label="start")
+    x, y = project(north, east)
+    mx, my = 0.05 * max(np.ptp(x), 1.0), 0.15 * max(np.ptp(y), 1.0)
+    ax.set_xlim(x.min() - mx, x.max() + mx)
+    ax.set_ylim(y.min() - my, y.max() + my)
+    if elongated:
+        stretch = (np.ptp(x) + 2 * mx) / (np.ptp(y) + 2 * my) * 5.5 / 10  # x units per y unit on paper
+        ax.set_xlabel(f"along the base course {math.degrees(course) % 360:03.0f}° [m]")
+        ax.set_ylabel("cross-track, + to starboard [m]")
+        ax.set_title(f"track along its base course (cross-track scale ×{stretch:.0f})")
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+        ax.set_title("track (north up, equal scale)")
+    ax.grid(alpha=0.3)
+    fig.legend(loc="outside lower center", ncols=5, fontsize=8)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _robust_limit(values: list[np.ndarray]) -> float:
+    finite = np.concatenate([np.abs(v[np.isfinite(v)]) for v in values])
+    return 1.15 * float(np.percentile(finite, ROBUST_PERCENTILE)) if finite.size else 1.0
+
+
+def errors(series: dict, gps: dict, settle_s: float, path: Path) -> None:
+    """North, east and heading error against time with each estimate's ±2 sigma band and the raw GPS fixes'
+    errors; the alignment (``settle_s`` from the first estimate) shaded, the y range that of the settled part."""
+    plt = _pyplot()
+    panels = (("north", "sigma_north_m", 1.0, "m"), ("east", "sigma_east_m", 1.0, "m"),
+              ("heading", "sigma_heading_rad", 180 / math.pi, "deg"))
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, layout="constrained")
+    t0 = min(est["t"][0] for est, _ in series.values()) if series else gps["t"][0]
+    for a, (name, sigma, scale, unit) in zip(axes, panels):
+        settled = []
+        for i, (label, (est, err)) in enumerate(series.items()):
+            t = est["t"] - t0
+            keep = t > settle_s
+            band = 2 * est[sigma] * scale
+            a.fill_between(t, -band, band, color=f"C{i}", alpha=0.15, lw=0, label=f"±2σ [{label}]")
+            a.plot(t, err[name] * scale, lw=0.7, color=f"C{i}", label=f"{label} error")
+            settled += [err[name][keep] * scale, band[keep]]
+        if name in gps:
+            tg = gps["t"] - t0
+            a.plot(tg, gps[name], ".", ms=2, color="0.45", label="raw GPS fix error")
+            settled.append(gps[name][tg > settle_s])
+        limit = _robust_limit(settled)
+        a.set_ylim(-limit, limit)
+        a.axvspan(0.0, settle_s, color="0.85", alpha=0.6, lw=0, label=f"alignment (first {settle_s:.0f} s)")
+        a.axhline(0.0, color="k", lw=0.5)
+        a.set_ylabel(f"{name} error [{unit}]")
+        a.grid(alpha=0.3)
+    axes[0].set_xlim(left=0.0)
+    axes[-1].set_xlabel("time from the first estimate [s]")
+    axes[0].set_title(f"estimate − truth; y range: {ROBUST_PERCENTILE:.0f}th percentile after the alignment")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def spectra(psd: dict, units: dict[str, tuple[float, str]], settle_s: float, path: Path) -> None:
+    """Welch PSD of the north, east and heading errors per estimate, log-log, in ``units`` (scale from SI,
+    unit): the zero-frequency bin (the mean, removed before the transform) is left out."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(units), figsize=(13, 4.5), layout="constrained")
+    for a, (name, (scale, unit)) in zip(np.atleast_1d(axes), units.items()):
+        for i, (label, spectra_of) in enumerate(psd.items()):
+            if name in spectra_of:
+                f, p = (np.asarray(v) for v in spectra_of[name])
+                a.loglog(f[1:], p[1:] * scale**2, lw=0.8, color=f"C{i}", label=label)
+        a.set_title(f"{name} error")
+        a.set_xlabel("frequency [Hz] (log)")
+        a.set_ylabel(f"PSD [{unit}²/Hz] (log)")
+        a.grid(alpha=0.3, which="both")
+    fig.suptitle(f"Welch power spectral density of the errors after the alignment (first {settle_s:.0f} s left out)")
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
