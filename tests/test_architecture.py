@@ -142,3 +142,19 @@ def test_the_shipped_daemon_config_states_the_built_in_defaults():
     assert set(stated) | {("filter", "datum_deg")} == set(defaults)  # datum_deg: commented out, default None
     assert {k: v for k, v in stated.items() if k not in required} == {
         k: v for k, v in defaults.items() if k not in required and k != ("filter", "datum_deg")}
+
+
+def test_matplotlib_is_imported_only_in_the_reports_package():
+    """Drawing is the reports' job (navfilter/reports/): no other module imports matplotlib, at top level
+    or inside a function, so the adapters stay I/O and the core stays pure."""
+    def draws(path: Path) -> bool:
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            if any(n == "matplotlib" or n.startswith("matplotlib.") for n in names):
+                return True
+        return False
+
+    importers = {name for name, path in MODULES.items() if draws(path)}
+    assert importers, "the reports draw with matplotlib, so the scan must find them"
+    assert {name for name in importers if not name.startswith("navfilter.reports")} == set()

@@ -87,13 +87,15 @@ def _robust_limit(values: list[np.ndarray]) -> float:
     return 1.15 * float(np.percentile(finite, ROBUST_PERCENTILE)) if finite.size else 1.0
 
 
-def errors(series: dict, gps: dict, settle_s: float, path: Path) -> None:
+def errors(series: dict, gps: dict, settle_s: float, path: Path) -> dict[str, float]:
     """North, east and heading error against time with each estimate's ±2 sigma band and the raw GPS fixes'
-    errors; the alignment (``settle_s`` from the first estimate) shaded, the y range that of the settled part."""
+    errors; the alignment (``settle_s`` from the first estimate) shaded, the y range that of the settled part.
+    Returns each panel's y half-range (m, m, deg)."""
     plt = _pyplot()
     panels = (("north", "sigma_north_m", 1.0, "m"), ("east", "sigma_east_m", 1.0, "m"),
               ("heading", "sigma_heading_rad", 180 / math.pi, "deg"))
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, layout="constrained")
+    limits = {}
     t0 = min(est["t"][0] for est, _ in series.values()) if series else gps["t"][0]
     for a, (name, sigma, scale, unit) in zip(axes, panels):
         settled = []
@@ -108,7 +110,7 @@ def errors(series: dict, gps: dict, settle_s: float, path: Path) -> None:
             tg = gps["t"] - t0
             a.plot(tg, gps[name], ".", ms=2, color="0.45", label="raw GPS fix error")
             settled.append(gps[name][tg > settle_s])
-        limit = _robust_limit(settled)
+        limits[name] = limit = _robust_limit(settled)
         a.set_ylim(-limit, limit)
         a.axvspan(0.0, settle_s, color="0.85", alpha=0.6, lw=0, label=f"alignment (first {settle_s:.0f} s)")
         a.axhline(0.0, color="k", lw=0.5)
@@ -121,6 +123,7 @@ def errors(series: dict, gps: dict, settle_s: float, path: Path) -> None:
     fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8)
     fig.savefig(path, dpi=90)
     plt.close(fig)
+    return limits
 
 
 def spectra(psd: dict, units: dict[str, tuple[float, str]], settle_s: float, path: Path) -> None:
