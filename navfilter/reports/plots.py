@@ -21,7 +21,8 @@ ROBUST_PERCENTILE = 99.0
 """The error panels' y range covers this percentile of the settled |error| and 2 sigma (plus a margin)."""
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the file-only Agg backend, imported when a figure is drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -31,7 +32,7 @@ def _pyplot():
 
 
 def _base_course(north: np.ndarray, east: np.ndarray) -> float:
-    """Course from the first to the last truth point (rad, clockwise from north)."""
+    """Course from the first to the last point of the reference track (rad, clockwise from north)."""
     return math.atan2(east[-1] - east[0], north[-1] - north[0])
 
 
@@ -42,44 +43,68 @@ def _along_across(north, east, origin, course) -> tuple[np.ndarray, np.ndarray]:
     return dn * c + de * s, -dn * s + de * c
 
 
-def track(series: dict, gps: dict, truth: dict, path: Path) -> None:
-    """Truth, each estimate and the raw GPS fixes (at the reference point), in the extent of the track."""
-    plt = _pyplot()
-    north, east = np.asarray(truth["lf_north_m"]), np.asarray(truth["lf_east_m"])
-    lines = [("truth", north, east, dict(color="k", lw=1.2))]
-    lines += [(label, est["north_m"], est["east_m"], dict(lw=0.9, color=f"C{i}"))
-              for i, (label, (est, _)) in enumerate(series.items())]
+_STRETCH = "{stretch}"  # in a track title: replaced by the drawn cross-track stretch when the figure is saved
+
+
+def draw_track(ax, tracks: list[tuple[str, np.ndarray, np.ndarray, str, dict]], title: str) -> bool:
+    """Tracks (label, north m, east m, matplotlib format, style) in the extent of the first, the reference,
+    with margins; a start marker. Elongated (``ELONGATED``): along and across the reference's base course;
+    else north up at equal scale. Returns whether it is drawn along the base course."""
+    north, east = np.asarray(tracks[0][1]), np.asarray(tracks[0][2])
     height, width = np.ptp(north), np.ptp(east)
     elongated = max(height, width) > ELONGATED * max(min(height, width), 1.0)
-    fig, ax = plt.subplots(figsize=(10, 5.5) if elongated else (7.5, 7), layout="constrained")
-    if elongated:
-        course, origin = _base_course(north, east), (north[0], east[0])
-        project = lambda n, e: _along_across(n, e, origin, course)  # noqa: E731
-    else:
-        project = lambda n, e: (np.asarray(e), np.asarray(n))  # noqa: E731
-    ax.plot(*project(gps["fix_north_m"], gps["fix_east_m"]), ".", ms=3, color="0.55",
-            label="raw GPS fixes (at the reference point)")
-    for label, n, e, style in lines:
-        ax.plot(*project(n, e), label=label, **style)
+    course, origin = _base_course(north, east), (north[0], east[0])
+
+    def project(n, e):  # to plot coordinates: (along, across) the base course, or (east, north)
+        return _along_across(n, e, origin, course) if elongated else (np.asarray(e), np.asarray(n))
+
+    for label, n, e, fmt, style in tracks[1:] + tracks[:1]:  # the reference drawn last, on top
+        ax.plot(*project(n, e), fmt, label=label, **style)
     ax.plot(*project(north[:1], east[:1]), "k^", ms=7, label="start")
     x, y = project(north, east)
     mx, my = 0.05 * max(np.ptp(x), 1.0), 0.15 * max(np.ptp(y), 1.0)
     ax.set_xlim(x.min() - mx, x.max() + mx)
     ax.set_ylim(y.min() - my, y.max() + my)
+    ax.grid(alpha=0.3)
     if elongated:
-        stretch = (np.ptp(x) + 2 * mx) / (np.ptp(y) + 2 * my) * 5.5 / 10  # x units per y unit on paper
         ax.set_xlabel(f"along the base course {math.degrees(course) % 360:03.0f}° [m]")
         ax.set_ylabel("cross-track, + to starboard [m]")
-        ax.set_title(f"track along its base course (cross-track scale ×{stretch:.0f})")
+        ax.set_title(f"{title} along its base course (cross-track scale ×{_STRETCH})")
     else:
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("east [m]")
         ax.set_ylabel("north [m]")
-        ax.set_title("track (north up, equal scale)")
-    ax.grid(alpha=0.3)
-    fig.legend(loc="outside lower center", ncols=5, fontsize=8)
+        ax.set_title(f"{title} (north up, equal scale)")
+    return elongated
+
+
+def save(fig, path: Path) -> None:
+    """Save and close; a track title's cross-track stretch is measured on the laid-out axes first."""
+    plt = pyplot()
+    fig.canvas.draw()
+    for ax in fig.axes:
+        if _STRETCH in ax.get_title():
+            box = ax.get_window_extent()
+            stretch = (np.ptp(ax.get_xlim()) / box.width) / (np.ptp(ax.get_ylim()) / box.height)
+            ax.set_title(ax.get_title().replace(_STRETCH, f"{stretch:.0f}"))
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def track(series: dict, gps: dict, truth: dict, path: Path) -> None:
+    """Truth, each estimate and the raw GPS fixes (at the reference point), in the extent of the truth."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(10, 6), layout="constrained")
+    tracks = [("truth", truth["lf_north_m"], truth["lf_east_m"], "-", dict(color="k", lw=1.2)),
+              ("raw GPS fixes (at the reference point)", gps["fix_north_m"], gps["fix_east_m"], ".",
+               dict(ms=3, color="0.55"))]
+    tracks += [(label, est["north_m"], est["east_m"], "-", dict(lw=0.9, color=f"C{i}"))
+               for i, (label, (est, _)) in enumerate(series.items())]
+    if not draw_track(ax, tracks, "track"):  # a chart at equal scale: the figure takes the track's shape
+        ratio = np.ptp(ax.get_xlim()) / np.ptp(ax.get_ylim())
+        fig.set_size_inches(float(np.clip(6.0 * ratio + 1.5, 6.0, 10.0)), 7.0)
+    fig.legend(loc="outside lower center", ncols=5, fontsize=8)
+    save(fig, path)
 
 
 def _robust_limit(values: list[np.ndarray]) -> float:
@@ -91,7 +116,7 @@ def errors(series: dict, gps: dict, settle_s: float, path: Path) -> dict[str, fl
     """North, east and heading error against time with each estimate's ±2 sigma band and the raw GPS fixes'
     errors; the alignment (``settle_s`` from the first estimate) shaded, the y range that of the settled part.
     Returns each panel's y half-range (m, m, deg)."""
-    plt = _pyplot()
+    plt = pyplot()
     panels = (("north", "sigma_north_m", 1.0, "m"), ("east", "sigma_east_m", 1.0, "m"),
               ("heading", "sigma_heading_rad", 180 / math.pi, "deg"))
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, layout="constrained")
@@ -121,15 +146,14 @@ def errors(series: dict, gps: dict, settle_s: float, path: Path) -> dict[str, fl
     axes[0].set_title(f"estimate − truth; y range: {ROBUST_PERCENTILE:.0f}th percentile after the alignment")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save(fig, path)
     return limits
 
 
 def spectra(psd: dict, units: dict[str, tuple[float, str]], settle_s: float, path: Path) -> None:
     """Welch PSD of the north, east and heading errors per estimate, log-log, in ``units`` (scale from SI,
     unit): the zero-frequency bin (the mean, removed before the transform) is left out."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(units), figsize=(13, 4.5), layout="constrained")
     for a, (name, (scale, unit)) in zip(np.atleast_1d(axes), units.items()):
         for i, (label, spectra_of) in enumerate(psd.items()):
@@ -144,5 +168,4 @@ def spectra(psd: dict, units: dict[str, tuple[float, str]], settle_s: float, pat
     handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save(fig, path)

@@ -177,42 +177,45 @@ def _json_number(value):
 
 
 def _plots(result: steps.Identification, report_dir: Path) -> list[Path]:
-    import matplotlib
+    """Per trial: track and heading, measured against each model's open-loop prediction; per Williamson
+    trial: track and heading error from execute. Drawn with navfilter.reports.plots' conventions."""
+    from navfilter.reports import plots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = plots.pyplot()
     out = []
     for label, runs in result.predictions.items():
-        fig, (track, heading) = plt.subplots(1, 2, figsize=(11, 4.5))
+        fig, (track, heading) = plt.subplots(2, 1, figsize=(10, 9), height_ratios=(3, 2), layout="constrained")
         measured = runs["identified"]
-        track.plot(measured.measured_east_m, measured.measured_north_m, "k-", label="measured (smoothed GPS)")
-        heading.plot(measured.t_s - measured.t_s[0], np.degrees(measured.measured_heading_rad), "k-", label="measured")
+        tracks = [("measured (smoothed GPS)", measured.measured_north_m, measured.measured_east_m, "-",
+                   dict(color="k", lw=1.2))]
+        heading.plot(measured.t_s - measured.t_s[0], np.degrees(measured.measured_heading_rad), "k-", lw=1.2)
         for model, style in (("identified", "C0--"), ("template", "C3:")):
             run = runs[model]
-            track.plot(run.east_m, run.north_m, style, label=model)
-            heading.plot(run.t_s - run.t_s[0], np.degrees(run.heading_rad), style, label=model)
-        track.set(xlabel="east [m]", ylabel="north [m]", title=f"{label}: track", aspect="equal")
-        heading.set(xlabel="time from start [s]", ylabel="heading [deg]", title="heading")
-        track.legend(fontsize=8)
-        fig.tight_layout()
+            tracks.append((f"{model} model", run.north_m, run.east_m, style, {}))
+            heading.plot(run.t_s - run.t_s[0], np.degrees(run.heading_rad), style)
+        plots.draw_track(track, tracks, f"{label}: track")
+        heading.set(xlabel="time from start [s]", ylabel="heading, continuous [deg]", title="heading")
+        heading.grid(alpha=0.3)
+        fig.legend(loc="outside lower center", ncols=4, fontsize=8)
         path = report_dir / f"trial_{_safe(label)}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
+        plots.save(fig, path)
         out.append(path)
+    length = result.params.length_m
     for label, runs in result.validation.items():
-        fig, (track, heading) = plt.subplots(1, 2, figsize=(11, 4))
+        fig, (track, heading) = plt.subplots(1, 2, figsize=(11, 4.5), layout="constrained")
         for model, style in (("identified", "C0-"), ("template", "C3--")):
             run = runs[model]
-            track.plot(run.t_s - run.t_s[0], run.track_error_m / result.params.length_m, style, label=model)
-            heading.plot(run.t_s - run.t_s[0], np.degrees(run.heading_error_rad), style, label=model)
-        track.set(xlabel="time from execute [s]", ylabel="track error / L", title=f"{label}: track error")
+            track.plot(run.t_s - run.t_s[0], run.track_error_m / length, style, label=f"{model} model")
+            heading.plot(run.t_s - run.t_s[0], np.degrees(run.heading_error_rad), style)
+        track.set(xlabel="time from execute [s]", ylabel=f"track error [ship lengths, L = {length:.0f} m]",
+                  title=f"{label}: track error")
         heading.set(xlabel="time from execute [s]", ylabel="heading error [deg]", title="heading error")
-        track.legend(fontsize=8)
-        fig.tight_layout()
+        for a in (track, heading):
+            a.axhline(0.0, color="k", lw=0.5)
+            a.grid(alpha=0.3)
+        fig.legend(loc="outside lower center", ncols=2, fontsize=8)
         path = report_dir / f"validation_{_safe(label)}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
+        plots.save(fig, path)
         out.append(path)
     return out
 
