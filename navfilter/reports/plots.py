@@ -47,9 +47,9 @@ _STRETCH = "{stretch}"  # in a track title: replaced by the drawn cross-track st
 
 
 def draw_track(ax, tracks: list[tuple[str, np.ndarray, np.ndarray, str, dict]], title: str) -> bool:
-    """Tracks (label, north m, east m, matplotlib format, style) in the extent of the first, the reference,
-    with margins; a start marker. Elongated (``ELONGATED``): along and across the reference's base course;
-    else north up at equal scale. Returns whether it is drawn along the base course."""
+    """Tracks (label, north m, east m, matplotlib format, style), all in the extent with margins, and the
+    first's (the reference's) start. An elongated reference (``ELONGATED``) is drawn along and across its base
+    course, else north up at equal scale. Returns whether it is drawn along the base course."""
     north, east = np.asarray(tracks[0][1]), np.asarray(tracks[0][2])
     height, width = np.ptp(north), np.ptp(east)
     elongated = max(height, width) > ELONGATED * max(min(height, width), 1.0)
@@ -61,7 +61,8 @@ def draw_track(ax, tracks: list[tuple[str, np.ndarray, np.ndarray, str, dict]], 
     for label, n, e, fmt, style in tracks[1:] + tracks[:1]:  # the reference drawn last, on top
         ax.plot(*project(n, e), fmt, label=label, **style)
     ax.plot(*project(north[:1], east[:1]), "k^", ms=7, label="start")
-    x, y = project(north, east)
+    x, y = (np.concatenate(v) for v in zip(*(project(t[1], t[2]) for t in tracks)))
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
     mx, my = 0.05 * max(np.ptp(x), 1.0), 0.15 * max(np.ptp(y), 1.0)
     ax.set_xlim(x.min() - mx, x.max() + mx)
     ax.set_ylim(y.min() - my, y.max() + my)
@@ -92,7 +93,7 @@ def save(fig, path: Path) -> None:
 
 
 def track(series: dict, gps: dict, truth: dict, path: Path) -> None:
-    """Truth, each estimate and the raw GPS fixes (at the reference point), in the extent of the truth."""
+    """Truth, each estimate and the raw GPS fixes (at the reference point)."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(10, 6), layout="constrained")
     tracks = [("truth", truth["lf_north_m"], truth["lf_east_m"], "-", dict(color="k", lw=1.2)),
