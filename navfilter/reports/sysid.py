@@ -184,18 +184,27 @@ def _plots(result: steps.Identification, report_dir: Path) -> list[Path]:
     plt = plots.pyplot()
     out = []
     for label, runs in result.predictions.items():
-        fig, (track, heading) = plt.subplots(2, 1, figsize=(10, 9), height_ratios=(3, 2), layout="constrained")
+        fig, (track, heading, diff) = plt.subplots(3, 1, figsize=(10, 11), height_ratios=(3, 2, 1.5),
+                                                   layout="constrained")
         measured = runs["identified"]
+        t_measured = measured.t_s - measured.t_s[0]
         tracks = [("measured (smoothed GPS)", measured.measured_north_m, measured.measured_east_m, "-",
                    dict(color="k", lw=1.2))]
-        heading.plot(measured.t_s - measured.t_s[0], np.degrees(measured.measured_heading_rad), "k-", lw=1.2)
+        heading.plot(t_measured, np.degrees(measured.measured_heading_rad), "k-", lw=1.2)
         for model, style in (("identified", "C0--"), ("template", "C3:")):
             run = runs[model]
+            t = run.t_s - measured.t_s[0]
             tracks.append((f"{model} model", run.north_m, run.east_m, style, {}))
-            heading.plot(run.t_s - run.t_s[0], np.degrees(run.heading_rad), style)
+            heading.plot(t, np.degrees(run.heading_rad), style)
+            # the difference shows what the continuous heading of a turning circle (hundreds of degrees) hides
+            error = run.heading_rad - np.interp(t, t_measured, measured.measured_heading_rad)
+            diff.plot(t, np.degrees(np.angle(np.exp(1j * error))), style)
         plots.draw_track(track, tracks, f"{label}: track")
-        heading.set(xlabel="time from start [s]", ylabel="heading, continuous [deg]", title="heading")
-        heading.grid(alpha=0.3)
+        heading.set(ylabel="heading, continuous [deg]", title="heading")
+        diff.set(xlabel="time from start [s]", ylabel="model − measured [deg]", title="heading difference")
+        diff.axhline(0.0, color="k", lw=0.5)
+        for a in (heading, diff):
+            a.grid(alpha=0.3)
         fig.legend(loc="outside lower center", ncols=4, fontsize=8)
         path = report_dir / f"trial_{_safe(label)}.png"
         plots.save(fig, path)
