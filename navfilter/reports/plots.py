@@ -129,7 +129,8 @@ def errors(series: dict, gps: dict, settle_s: float, path: Path) -> dict[str, fl
             t = est["t"] - t0
             keep = t > settle_s
             band = 2 * est[sigma] * scale
-            a.fill_between(t, -band, band, color=f"C{i}", alpha=0.15, lw=0, label=f"±2σ [{label}]")
+            a.fill_between(t, -band, band, facecolor=(f"C{i}", 0.08), edgecolor=f"C{i}", linestyle="--", lw=0.6,
+                           label=f"±2σ [{label}]")  # dashed edges keep overlapping bands apart
             a.plot(t, err[name] * scale, lw=0.7, color=f"C{i}", label=f"{label} error")
             settled += [err[name][keep] * scale, band[keep]]
         if name in gps:
@@ -138,7 +139,7 @@ def errors(series: dict, gps: dict, settle_s: float, path: Path) -> dict[str, fl
             settled.append(gps[name][tg > settle_s])
         limits[name] = limit = _robust_limit(settled)
         a.set_ylim(-limit, limit)
-        a.axvspan(0.0, settle_s, color="0.85", alpha=0.6, lw=0, label=f"alignment (first {settle_s:.0f} s)")
+        a.axvspan(0.0, settle_s, color="0.92", lw=0, zorder=0, label=f"alignment (first {settle_s:.0f} s)")
         a.axhline(0.0, color="k", lw=0.5)
         a.set_ylabel(f"{name} error [{unit}]")
         a.grid(alpha=0.3)
