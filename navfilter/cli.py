@@ -321,22 +321,22 @@ def cmd_healthcheck(args) -> int:
 
 def cmd_bench(args) -> int:
     if args.what == "real":
-        from navfilter.adapters.bench_real import bench_real
+        from navfilter.bench.real_logs import bench_real
 
         bench_real()
         return 0
     if args.what == "real-trials":
-        from navfilter.adapters.bench_real_trials import bench_real_trials_cli
+        from navfilter.bench.real_trials import bench_real_trials_cli
 
         bench_real_trials_cli()
         return 0
     if args.what == "identify":
-        from navfilter.adapters.bench_identify import bench_identify
+        from navfilter.bench.identify import bench_identify
 
         bench_identify()
         return 0
     if args.what in ("accuracy", "speed"):
-        from navfilter.adapters import bench
+        from navfilter.bench import accuracy as bench
 
         if args.what == "accuracy":
             bench.bench_accuracy(args.runs, parts=tuple(args.parts.split(",")),

@@ -2,7 +2,7 @@
 
 ``run`` the daemon, ``record``/``play``/``bridge`` the zenoh tools, ``demo`` (navfilter.service_demo:
 daemon, player and a live table in one process, ending with the accuracy against the trial's truth) and
-``bench-service`` (navfilter.service_bench: latency and soak of a daemon process over loopback). Tools
+``bench-service`` (navfilter.bench.service: latency and soak of a daemon process over loopback). Tools
 talk to the router of ``--zenoh`` (default config/zenoh-client.json5) under ``nav/<--vessel>``;
 SIGTERM/SIGINT stop them cleanly (exit 0).
 """
@@ -136,7 +136,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_bench_service(args) -> int:
-    from navfilter.service_bench import bench_service
+    from navfilter.bench.service import bench_service
 
     for idle in IDLE_STRATEGIES if args.idle == "both" else (args.idle,):
         print(f"== daemon with [daemon] idle = \"{idle}\"")

@@ -28,7 +28,7 @@ from navfilter.adapters.zenoh.keys import nmea_key
 from navfilter.adapters.zenoh.player import read_events
 from navfilter.adapters.zenoh.session import loopback_config, open_session
 from navfilter.cli_args import free_port
-from navfilter.service_bench import SOAK_TRIAL, _bench_figures, _rss_mb
+from navfilter.bench.service import SOAK_TRIAL, _bench_figures, _rss_mb
 
 
 def flood(seconds: float = 25.0, flood_hz: float = 400.0, sources: int = 40_000) -> dict:

@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 
 from navfilter.adapters import sysid_io
-from navfilter.adapters.bench_identify import PARTICULARS, known_windage
+from navfilter.bench.identify import PARTICULARS, known_windage
 from navfilter.adapters.mcap.trial_log import read_metadata
 from navfilter.adapters.replay import run_replay
 from navfilter.adapters.trial_files import write_trial

@@ -203,7 +203,7 @@ def test_file_name_time_is_japan_standard_time():
 
 @pytest.mark.parametrize("span_s", [200.0, 607.6, 671.6, 1049.0, 4000.0])
 def test_bench_windows_spread_over_the_trial_after_settling(span_s):
-    from navfilter.adapters.bench_real_trials import outage_windows
+    from navfilter.bench.real_trials import outage_windows
 
     settle, recover, margin = 120.0, 60.0, 5.0
     windows = outage_windows(span_s, (30.0, 60.0, 120.0), settle, recover, margin)
@@ -217,7 +217,7 @@ def test_bench_windows_spread_over_the_trial_after_settling(span_s):
 
 
 def test_bench_printer_reports_median_worst_and_heading_rms():
-    from navfilter.adapters.bench_real_trials import HeadingRow, RealTrialsResult, WindowRow, print_real_trials
+    from navfilter.bench.real_trials import HeadingRow, RealTrialsResult, WindowRow, print_real_trials
 
     windows = [WindowRow("a", "VHW", 120.0, 30.0, 1.0, 0.5), WindowRow("b", "VHW", 200.0, 30.0, 0.3, 0.6),
                WindowRow("c", "VHW", 300.0, 30.0, 0.9, 0.3)]  # ratios 2.0, 0.5, 3.0

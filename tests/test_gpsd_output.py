@@ -24,7 +24,7 @@ from datetime import datetime, timezone
 import pytest
 from pynmeagps import NMEAReader
 
-from navfilter.adapters.bench_real import REAL_LOGS
+from navfilter.bench.real_logs import REAL_LOGS
 from navfilter.adapters.nmea0183.estimate_out import EstimateNmea, NmeaOutOptions, estimate_sentences, frame
 from navfilter.adapters.nmea_out import UdpNmeaSender
 from navfilter.adapters.real_replay import read_log

@@ -13,7 +13,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from navfilter.adapters.bench_real import REAL_LOGS, error_growth, stream_rows
+from navfilter.bench.real_logs import REAL_LOGS, error_growth, stream_rows
 from navfilter.adapters.logs import read_log
 from navfilter.adapters.real_replay import (HELD_BACK_NO_COG, RealReplayResult, quantisation_variances, stream_key,
                                             withheld_checks)

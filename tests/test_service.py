@@ -522,7 +522,7 @@ def test_gps_loss_flips_health_and_mode_within_the_timeout_recovers_and_matches_
 
 @pytest.mark.parametrize("idle", ["sleep", "spin"])
 def test_short_soak_loses_nothing_on_must_deliver_keys(idle):
-    from navfilter.service_bench import bench_service
+    from navfilter.bench.service import bench_service
 
     result = bench_service(minutes=0.075, rate=10.0, latency_s=2.0, idle=idle, out=lambda *_: None)
     assert result["daemon_exit_code"] == 0
@@ -538,7 +538,7 @@ def test_the_stream_holds_no_more_memory_after_a_long_replay_than_early_in_it():
     import gc
     import tracemalloc
 
-    from navfilter.service_bench import SOAK_TRIAL
+    from navfilter.bench.service import SOAK_TRIAL
 
     samples = list(raw_samples(SOAK_TRIAL))
     samples = samples[: len(samples) // 2]

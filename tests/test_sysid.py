@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from navfilter.adapters import sysid_io
-from navfilter.adapters.bench_identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN, known_windage, true_file_run
+from navfilter.bench.identify import PARTICULARS, TRIAL_DAY, TRIAL_PLAN, known_windage, true_file_run
 from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.trial_files import write_trial
 from navfilter.config import load_sensor_suite, load_ship, read_toml, resolve_config

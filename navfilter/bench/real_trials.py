@@ -12,7 +12,7 @@ withheld in windows of 30, 60 and 120 s, in three conditions:
 Windows: after ``settle_s`` (the filter's 60 s alignment and its calibration), lengths taken in turn
 (longest first) with ``recover_s`` of GPS between windows, as many as fit, so they spread over the whole
 trial; all windows of a trial go into one replay per condition and mode. The end error of a window is
-measured as the simulator's outage bench does (``navfilter.adapters.bench``: the position error of the
+measured as the simulator's outage bench does (``navfilter.bench.accuracy``: the position error of the
 last estimate before the window's end). Heading RMS is over each whole replay after ``settle_s``.
 Nothing here asserts or tunes: numbers only. Data: ``../shared/realdata/esso`` (CC BY-NC-SA), never copied.
 """
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from navfilter.adapters import esso
-from navfilter.adapters.bench import replay_errors
+from navfilter.bench.accuracy import replay_errors
 from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.replay import Withhold
 from navfilter.config import resolve_config

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from navfilter.adapters import sysid_io
-from navfilter.adapters.bench import OUTAGE_KINDS, OUTAGE_SCENARIOS, outage_end_error, outage_trial, simulate
+from navfilter.bench.accuracy import OUTAGE_KINDS, OUTAGE_SCENARIOS, outage_end_error, outage_trial, simulate
 from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.config import load_ship, resolve_config
 from navfilter.core.disturbances import waves
