@@ -198,10 +198,6 @@ def test_without_a_vru_the_horizons_do_not_matter(ships, trial):
     np.testing.assert_allclose(at_once.x, stepwise.x, rtol=0.0, atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="ATTITUDE is processed at the fused time, not predicted to its own: the VRU's "
-                   "tilt-error lag is read at a time that depends on where the horizons stopped, so a rewind (one "
-                   "pass) can differ from the in-order run (many horizons). Fixing it changes every estimate with a "
-                   "VRU: the integrator's decision.")
 def test_with_a_vru_the_horizons_do_not_matter(ships, trial):
     """A rewind re-fuses in one pass what the in-order run fused over many horizons: exact only if the result
     does not depend on where the horizons stopped."""

@@ -144,6 +144,10 @@ class Navigator:
             self.timeline.predict_to(m.t_meas_s, outputs)
             self._propagator.flush_covariance(st)
         if kind is Kind.ATTITUDE:
+            if st.t_s is not None:
+                # at its own time: the VRU's tilt-error lag is driven by the prediction, so an attitude applied
+                # at wherever the horizon stopped would make the result depend on the horizons
+                self.timeline.predict_to(m.t_meas_s, outputs)
             estimate = st.vru.update(m.t_meas_s, m.values.get("roll_rad", 0.0), m.values.get("pitch_rad", 0.0),
                                      m.values.get("heave_m"))
             st.inputs.roll_lf_rad = estimate.roll_lf_rad

@@ -9,7 +9,7 @@ ship left it, and a snapshot of the whole filter state is kept for ``history_s``
 A measurement older than the fused time but inside the history rewinds: the filter state is restored from
 the last snapshot at or before its time and the measurements processed after that snapshot was taken are
 queued again, so the result is the one of an in-order run. A measurement older than one already processed
-rewinds too (attitude, held inputs and wind are processed without a prediction to their time, so the fused
+rewinds too (held inputs and wind are processed without a prediction to their time, so the fused
 time can trail them). Health is counted once per measurement: ``process_until`` clears the monitor's
 ``counting`` for a measurement fused again. Timeouts of the devices are checked as an explicit step at
 each grid time, before the estimate is built.
