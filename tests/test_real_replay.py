@@ -91,8 +91,13 @@ def test_primary_streams_are_fused_with_a_sane_nis(runs):
         assert f"{result.suite.gyrocompass.source}:heading" in primaries, name
         for key in primaries:
             health = result.health["sources"][key]
-            assert health["status"] in ("ok", "timed_out"), (name, key)  # timed out: log C's entered fix
-            offered = health["received"] - sum(health["rejections"].get(r, 0) for r in ("before_init", "duplicate"))
+            # timed out: log C's entered fix; suspect without a fault: back from a time-out by fewer than
+            # recover_after accepted fixes (log E's GPS: 15 s with a 7 s gap; an RMC repeating a GGA is no fix)
+            faults = {"gate", "non_finite", "out_of_range", "numerical", "low_quality"} & set(health["rejections"])
+            assert health["status"] in ("ok", "timed_out") or (health["status"] == "suspect" and not faults), \
+                (name, key)
+            neutral = ("before_init", "duplicate", "duplicate_fix")  # duplicate_fix: an RMC repeating its GGA
+            offered = health["received"] - sum(health["rejections"].get(r, 0) for r in neutral)
             assert health["accepted"] >= 0.9 * offered, (name, key)  # duplicate: GLL repeating GGA (log A)
             assert low < health["mean_nis_per_dof"] < high, (name, key, health["mean_nis_per_dof"])
 

@@ -100,7 +100,9 @@ class Fusion:
             if not m.values.get("from_rmc"):
                 st.gga_sources.add(m.source)
             elif m.source in st.gga_sources:
-                self.accepted(st, m, h)  # the same fix already came as GGA
+                # the same fix already came as GGA and was judged there: counting it as accepted would hide a
+                # rejected GGA (the mode would stay full, the lock-out's run would restart at every fix)
+                self.health.rejected(h, Reason.DUPLICATE_FIX)
                 return
             if m.values.get("quality", 1) == 0:
                 self.rejected(st, m, h, Reason.LOW_QUALITY)

@@ -38,8 +38,11 @@ class Reason(str, Enum):
     NUMERICAL = "numerical"
     LOW_QUALITY = "low_quality"
     INCOMPLETE = "incomplete"
+    DUPLICATE_FIX = "duplicate_fix"  # an RMC position repeating its source's GGA fix: neither accepted nor a fault
     # the shared stream's own (a sample or line it cannot time, decode or place)
     CLOCK_OFFSET = "clock_offset"
+    FUTURE_TIME = "future_time"  # ahead of the stream's own recent times (timeguard.py) or the filter's bound
+    PAST_TIME = "past_time"
     NO_DATUM = "no_datum"
     NO_TIME = "no_time"
     NOT_ASCII = "not_ascii"
