@@ -9,7 +9,9 @@ import pytest
 from navfilter.adapters.nmea0183 import decode, encode
 from navfilter.adapters.replay import make_stream, raw_samples
 from navfilter.config import load_sensor_suite
+from navfilter.core.filter.timeguard import MAX_STEP_S
 from navfilter.core.geodesy import Datum
+from navfilter.core.measurement import Kind, Measurement
 
 REPLAY = Path(__file__).resolve().parent.parent / "replay"
 SURVEY = REPLAY / "zeefakkel-survey-10min.mcap"
@@ -83,4 +85,93 @@ def test_a_200m_gps_jump_for_30s_is_dead_reckoning_until_fixes_are_accepted_agai
     assert {m for t, m in mode_at.items() if first_dead <= t <= 330.0} == {"dead_reckoning"}
     assert {m for t, m in mode_at.items() if 336.0 <= t <= 400.0} == {"full"}
     assert not [o for o in outputs if o.kind == "event" and o.values["event"] == "covariance_reset"]
+
+
+# ------------------------------------------------------------------------------------------- bounded time
+ZIGZAG_TEXT = REPLAY / "zeefakkel-zigzag10.nmea"
+ZIGZAG_MCAP = REPLAY / "zeefakkel-zigzag10.mcap"
+HOUR_S = 3600.0
+THIRTY_YEARS_S = 30 * 365.25 * 86400.0
+
+
+def with_burst(samples, at_s, offset_s, n, source):
+    """``n`` heading lines timed ``offset_s`` from the line ``at_s`` s into the log, inserted after it (they arrive
+    with it: its arrival time, or none for a text log)."""
+    out, first, done = [], None, False
+    for sample in samples:
+        out.append(sample)
+        t = decode.parse_line(sample[2])[0].t_meas_s
+        first = t if first is None else first
+        if not done and t - first >= at_s:
+            done = True
+            out.extend(("nmea", source, encode.with_tag(source, t + offset_s + 0.01 * i, encode.hdt(1.0)), sample[3])
+                       for i in range(n))
+    return out
+
+
+def feed_tracking(ships, samples, burst_lines):
+    """Feed, noting the fused time before each sample: (outputs, stream, largest forward move over a burst line)."""
+    stream = make_stream(ships["zeefakkel"], load_sensor_suite("full"), datum=DATUM)
+    outputs, largest = [], 0.0
+    for sample in samples:
+        nav = stream.navigator
+        before = nav.t_s if nav is not None else None
+        outputs.extend(stream.feed(*sample).outputs)
+        if sample[2] in burst_lines and before is not None:
+            largest = max(largest, stream.navigator.t_s - before)
+    outputs.extend(stream.flush())
+    return outputs, stream, largest
+
+
+@pytest.fixture(scope="module", params=["arrival", "text_log"])
+def clock_mode(request, ships):
+    """The zig-zag in one clock mode and its reference run."""
+    samples = list(raw_samples(ZIGZAG_MCAP if request.param == "arrival" else ZIGZAG_TEXT))
+    return request.param, samples, feed_tracking(ships, samples, set())
+
+
+@pytest.mark.parametrize("offset_s,n,source,reason", [
+    (HOUR_S, 20, "ZZ99", "future_time"), (HOUR_S, 20, "HE01", "future_time"),
+    (THIRTY_YEARS_S, 20, "HE01", "future_time"), (-HOUR_S, 160, "HE01", "past_time")])
+def test_a_burst_of_bad_times_is_rejected_and_changes_nothing_else(ships, clock_mode, offset_s, n, source, reason):
+    mode_name, samples, (ref_outputs, ref_stream, _) = clock_mode
+    bursty = with_burst(samples, 100.0, offset_s, n, source)
+    burst_lines = {s[2] for s in bursty} - {s[2] for s in samples}
+    outputs, stream, largest = feed_tracking(ships, bursty, burst_lines)
+    assert stream.counts.rejected[reason] == n
+    rejected = stream.counts.rejected.copy()
+    rejected[reason] -= n
+    assert +rejected == +ref_stream.counts.rejected  # no good line rejected by the stream ...
+    assert stream.navigator.health.rejections == ref_stream.navigator.health.rejections  # ... nor by the filter
+    assert largest <= MAX_STEP_S  # the horizon moved at most by the bound
+    ref_states = [o for o in ref_outputs if o.kind == "state"]
+    states = [o for o in outputs if o.kind == "state"]
+    assert [s.t_s for s in states] == [s.t_s for s in ref_states]  # states keep coming on the grid
+    assert all(s.values == r.values for s, r in zip(states, ref_states))
+    assert not [o for o in outputs if o.kind == "event" and o.values["event"] in ("datum_moved", "position_reset")]
+
+
+def test_the_filter_bounds_its_own_prediction_whatever_horizon_or_time_it_is_given(ships):
+    samples = list(raw_samples(ZIGZAG_TEXT))[:1500]
+    _, stream = run(ships, samples)
+    nav = stream.navigator
+    t = nav.t_s
+    outputs = nav.advance(t + THIRTY_YEARS_S)  # one call: bounded work, not 30 years of states
+    assert nav.t_s - t <= nav.options.max_advance_s + 1e-9
+    assert len([o for o in outputs if o.kind == "state"]) <= nav.options.max_advance_s / nav.options.output_period_s + 1
+    far = Measurement(Kind.HEADING, "HE01", nav.t_s + HOUR_S, nav.t_s + HOUR_S, {"heading_rad": 0.1})
+    nav.push(far)
+    assert nav.health.rejections["future_time"] == 1 and not nav.timeline.queue
+
+
+def test_a_real_jump_of_a_text_log_agreed_by_two_sources_is_taken(ships):
+    samples = list(raw_samples(ZIGZAG_TEXT))
+    half = len(samples) // 2
+    later = [(c, s, encode.with_tag(tag.source, tag.t_meas_s + 120.0, line.split("\\")[-1]), a)
+             for c, s, line, a in samples[half:] for tag in [decode.parse_line(line)[0]]]
+    outputs, stream = run(ships, samples[:half] + later)
+    assert stream.time_guard.jumps == 1 and stream.counts.rejected["future_time"] == 19
+    states = [o for o in outputs if o.kind == "state"]
+    steps = [b.t_s - a.t_s for a, b in zip(states, states[1:])]
+    assert max(steps) == pytest.approx(0.1, abs=1e-6)  # the filter bridges the jump on its grid, bounded per call
 

@@ -185,9 +185,9 @@ def test_stream_time_is_tag_else_arrival_else_line_before_and_clock_offset_is_gu
     text_log.feed("nmea", "", encode.with_tag("HE01", t, encode.hdt(0.3)), None)
     taken = text_log.feed("nmea", "", encode.hdt(0.5), None).measurements
     assert [(m.t_meas_s, m.t_arrival_s) for m in taken] == [(t, t)]  # the line before's time
-    jumped = [text_log.feed("nmea", "", encode.with_tag("HE01", t + 3600.0 + k, encode.hdt(0.3)), None)
-              for k in range(3)]
-    assert [len(f.rejections) for f in jumped] == [1, 1, 0]  # a real jump is taken after 3 lines in a row
+    jumped = [text_log.feed("nmea", "", encode.with_tag(("HE01", "GP01")[k % 2], t + 3600.0 + k, encode.hdt(0.3)),
+                            None) for k in range(3)]
+    assert [len(f.rejections) for f in jumped] == [1, 1, 0]  # a real jump: 3 lines in a row that agree, two sources
 
 
 def test_multi_sentence_samples_give_the_same_outputs_as_one_line_each():

@@ -111,6 +111,9 @@ class Navigator:
         """Check and queue a measurement (rejections are counted, never raised)."""
         health = self.health.received(m.source, m.kind.value, m.t_meas_s)
         reason = self._intake.refusal(m)
+        t_s = self.timeline.state.t_s
+        if reason is None and t_s is not None and m.t_meas_s - t_s > self.options.max_ahead_s:
+            reason = Reason.FUTURE_TIME  # a jump beyond the bound: never a prediction of hours
         if reason is None:
             reason = self.timeline.place(m)
         if reason is not None:
@@ -119,13 +122,21 @@ class Navigator:
     def advance(self, t_horizon_s: float) -> list[Output]:
         """Fuse every queued measurement measured at or before the horizon; return the new outputs."""
         outputs: list[Output] = []
+        t_s = self.timeline.state.t_s
+        if t_s is not None:  # bounded work per call: a horizon far ahead is reached over several calls
+            t_horizon_s = min(t_horizon_s, t_s + self.options.max_advance_s)
         self.timeline.process_until(t_horizon_s, self._process, outputs)
         return outputs
 
     def flush(self) -> list[Output]:
         """Fuse everything still queued (the queue is a heap: its last element is not the latest)."""
-        queue = self.timeline.queue
-        return self.advance(max(item[0] for item in queue)) if queue else []
+        queue, outputs = self.timeline.queue, []
+        while queue:  # several advances when the queue reaches beyond max_advance_s (at most max_ahead_s)
+            t_before = self.timeline.state.t_s
+            outputs.extend(self.advance(max(item[0] for item in queue)))
+            if self.timeline.state.t_s == t_before:
+                break  # nothing moved (the queue cannot be reached): never loop
+        return outputs
 
     def _process(self, m: Measurement, outputs: list[Output]) -> None:
         st = self.timeline.state

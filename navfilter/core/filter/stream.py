@@ -35,6 +35,7 @@ from typing import Callable
 from navfilter.core.filter.health import Reason
 from navfilter.core.filter.navigator import Navigator
 from navfilter.core.filter.outputs import Output
+from navfilter.core.filter.timeguard import MAX_BEHIND_S, MAX_STEP_S, TimeGuard
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind, Measurement
 
@@ -113,29 +114,31 @@ class LiveStream:
     ``make_navigator(datum)`` builds the filter once the datum is known. ``withhold(m, t_first_s)``
     (optional) drops a measurement (outage tests; ``t_first_s`` is the time of the first timed
     line). ``max_clock_offset_s`` (optional) rejects as ``clock_offset`` a line whose time is
-    further than that from its arrival time, or, without arrival times, further ahead of the
-    stream's time; ``jump_accept_after`` such lines in a row are taken as a real jump of the
-    stream's time. ``max_pending`` bounds the measurements held back before the datum (the
-    oldest are dropped and counted as ``no_datum``)."""
+    further than that from its arrival time. Every line's time must also lie within ``max_step_s``
+    ahead of and ``max_behind_s`` behind the stream's own recent times (``future_time``, ``past_time``;
+    timeguard.py); ``jump_accept_after`` such lines in a row that agree, from two sources or more, are
+    taken as a real jump of the stream's time. ``max_pending`` bounds the measurements held back
+    before the datum (the oldest are dropped and counted as ``no_datum``)."""
 
     def __init__(self, make_navigator: Callable[[Datum], Navigator], decode_line: LineDecoder,
                  decode_json: JsonDecoder | None = None, fusion_delay_s: float = FUSION_DELAY_S,
                  datum: Datum | None = None, withhold: Callable[[Measurement, float], bool] | None = None,
                  max_clock_offset_s: float | None = None, jump_accept_after: int = 20,
-                 max_pending: int | None = None):
+                 max_pending: int | None = None, max_step_s: float = MAX_STEP_S,
+                 max_behind_s: float = MAX_BEHIND_S):
         if not (math.isfinite(fusion_delay_s) and fusion_delay_s >= 0.0):
             raise ValueError(f"fusion_delay_s must be finite and >= 0, got {fusion_delay_s!r}")
         if max_clock_offset_s is not None and not max_clock_offset_s > 0.0:
             raise ValueError(f"max_clock_offset_s must be > 0, got {max_clock_offset_s!r}")
         self._make_navigator, self._decode_line, self._decode_json = make_navigator, decode_line, decode_json
         self.fusion_delay_s, self._withhold = fusion_delay_s, withhold
-        self._max_offset_s, self._jump_after, self._max_pending = max_clock_offset_s, jump_accept_after, max_pending
+        self._max_offset_s, self._max_pending = max_clock_offset_s, max_pending
         self.navigator: Navigator | None = None if datum is None else make_navigator(datum)
         self.counts = StreamCounts()
         self._pending: list[Measurement] = []
         self._t_first_s: float | None = None
         self._t_last_s: float | None = None
-        self._jumps_in_row = 0
+        self.time_guard = TimeGuard(max_step_s, max_behind_s, jump_accept_after)
 
     # ------------------------------------------------------------------------------- inputs
     def feed(self, channel: str, source: str, payload: bytes | str, t_arrival_s: float | None) -> Fed:
@@ -176,9 +179,9 @@ class LiveStream:
         self.counts.lines += 1
         try:
             parsed = self._decode_line(line)
-            self._advance_ahead(parsed.tag_time_s, t_arrival_s, fed)
+            t_meas_s = self._time_of(parsed.tag_time_s, t_arrival_s, parsed.tag_source or source)
+            self._advance_ahead(t_meas_s, t_arrival_s, fed)
             sentence = parsed.sentence()
-            t_meas_s = self._time_of(parsed.tag_time_s, t_arrival_s)
         except Rejected as rejected:
             self._reject(rejected, fed)
             return
@@ -196,44 +199,35 @@ class LiveStream:
             return
         try:
             m = self._decode_json(payload, source, math.nan)
-            t_meas_s = self._time_of(m.t_meas_s if math.isfinite(m.t_meas_s) else None, t_arrival_s)
+            t_meas_s = self._time_of(m.t_meas_s if math.isfinite(m.t_meas_s) else None, t_arrival_s, m.source)
         except Rejected as rejected:
             self._reject(rejected, fed)
             return
         self._measurement(replace(m, t_meas_s=t_meas_s, t_arrival_s=t_meas_s if t_arrival_s is None
                                   else t_arrival_s), fed)
 
-    def _advance_ahead(self, t_own_s: float | None, t_arrival_s: float | None, fed: Fed) -> None:
-        """Move the horizon a line brings before its sentence is decoded, if the line is measured after it and
-        its time is on the stream's clock (module docstring)."""
-        t_meas_s = t_own_s if t_own_s is not None else t_arrival_s
-        if self.navigator is None or t_meas_s is None or self._off_clock(t_meas_s, t_arrival_s):
-            return  # (off the clock: _time_of decides on it, after the sentence)
+    def _advance_ahead(self, t_meas_s: float, t_arrival_s: float | None, fed: Fed) -> None:
+        """Move the horizon a line brings before its sentence is decoded, if the line is measured after it (its
+        time already checked against the clock and the stream's time: module docstring)."""
+        if self.navigator is None:
+            return
         horizon = (t_meas_s if t_arrival_s is None else t_arrival_s) - self.fusion_delay_s
         if t_meas_s > horizon:
             fed.outputs.extend(self.navigator.advance(horizon))
 
-    def _off_clock(self, t_meas_s: float, t_arrival_s: float | None) -> bool:
-        """Further than max_clock_offset_s from the arrival time, or (none) ahead of the stream's time."""
-        if self._max_offset_s is None:
-            return False
-        if t_arrival_s is not None:
-            return abs(t_meas_s - t_arrival_s) > self._max_offset_s
-        return self._t_last_s is not None and t_meas_s - self._t_last_s > self._max_offset_s
-
-    def _time_of(self, t_own_s: float | None, t_arrival_s: float | None) -> float:
-        """Measurement time of a line or message (module docstring), checked against the clock."""
+    def _time_of(self, t_own_s: float | None, t_arrival_s: float | None, source: str) -> float:
+        """Measurement time of a line or message (module docstring), checked against the clock (its arrival, within
+        max_clock_offset_s) and against the stream's own recent times (timeguard.py)."""
         t_meas_s = t_own_s if t_own_s is not None else (t_arrival_s if t_arrival_s is not None else self._t_last_s)
         if t_meas_s is None:
             raise Rejected(Reason.NO_TIME, "no TAG time, no arrival time and no line before")
-        if self._max_offset_s is not None:
-            off = self._off_clock(t_meas_s, t_arrival_s)
-            if t_arrival_s is None:
-                self._jumps_in_row = self._jumps_in_row + 1 if off else 0
-                off = off and self._jumps_in_row < self._jump_after
-            if off:
-                raise Rejected(Reason.CLOCK_OFFSET, f"time {t_meas_s:.3f} s is more than {self._max_offset_s} s "
-                                               f"from the stream's clock")
+        if self._max_offset_s is not None and t_arrival_s is not None and \
+                abs(t_meas_s - t_arrival_s) > self._max_offset_s:
+            raise Rejected(Reason.CLOCK_OFFSET, f"time {t_meas_s:.3f} s is more than {self._max_offset_s} s "
+                                                f"from its arrival")
+        off = self.time_guard.check(t_meas_s, source)
+        if off is not None:
+            raise Rejected(off, f"time {t_meas_s:.3f} s is off the stream's time {self.time_guard.reference():.3f} s")
         self._t_last_s = t_meas_s
         if self._t_first_s is None:
             self._t_first_s = t_meas_s
