@@ -21,8 +21,8 @@ class FilterOptions:
     max_cov_step_s: float = 0.5
     input_max_age_s: float = 3.0
     history_s: float = 10.0
-    max_advance_s: float = 10.0  # the horizon moves at most this far per advance (a bounded prediction loop) ...
-    max_ahead_s: float = 60.0  # ... and a measurement further ahead of the fused time is rejected as future_time
+    max_advance_s: float = 60.0  # the horizon moves at most this far per advance (a bounded prediction loop) ...
+    max_ahead_s: float = 120.0  # ... and a measurement further ahead of the fused time is rejected as future_time
     timeouts_s: dict = field(default_factory=lambda: {
         "position": 3.0, "ground_velocity": 3.0, "heading": 2.0, "rate_of_turn": 2.0, "water_speed": 5.0,
         "attitude": 2.0, "rudder": 3.0, "shaft": 5.0, "torque": 5.0, "position_sigma": 5.0, "wind": 10.0})
