@@ -4,11 +4,14 @@ time, and failure detectors with their alerts (issue 18)."""
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from navfilter.adapters.mcap.trial_log import read_truth
 from navfilter.adapters.nmea0183 import decode, encode
 from navfilter.adapters.replay import make_stream, raw_samples
 from navfilter.config import load_sensor_suite
+from navfilter.core.filter.alerts import AlertId, AlertList, AlertState
 from navfilter.core.filter.timeguard import MAX_STEP_S
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind, Measurement
@@ -85,6 +88,9 @@ def test_a_200m_gps_jump_for_30s_is_dead_reckoning_until_fixes_are_accepted_agai
     assert {m for t, m in mode_at.items() if first_dead <= t <= 330.0} == {"dead_reckoning"}
     assert {m for t, m in mode_at.items() if 336.0 <= t <= 400.0} == {"full"}
     assert not [o for o in outputs if o.kind == "event" and o.values["event"] == "covariance_reset"]
+    gating = [a for a in stream.navigator.health_report()["alerts"] if a["id"] == "persistent_gating"]
+    assert [(a["stream"], a["state"]) for a in gating] == [("GP01:position", "cleared")]
+    assert 300.0 < gating[0]["since_s"] - t0 <= 305.0 and 330.0 < gating[0]["changed_s"] - t0 < 340.0
 
 
 # ------------------------------------------------------------------------------------------- bounded time
@@ -175,3 +181,60 @@ def test_a_real_jump_of_a_text_log_agreed_by_two_sources_is_taken(ships):
     steps = [b.t_s - a.t_s for a, b in zip(states, states[1:])]
     assert max(steps) == pytest.approx(0.1, abs=1e-6)  # the filter bridges the jump on its grid, bounded per call
 
+
+# ------------------------------------------------------------------------------------------- detectors
+def frozen_compass(samples, t0_s, t1_s):
+    """The gyrocompass's HDT lines from t0 to t1 s into the log repeat the one at t0 (a stuck compass)."""
+    out, first, stuck = [], None, None
+    for channel, source, line, t_arrival in samples:
+        tagged, reading = decode.parse_line(line)
+        first = tagged.t_meas_s if first is None else first
+        if reading.kind == "HDT" and t0_s <= tagged.t_meas_s - first <= t1_s:
+            stuck = stuck or line.split("\\")[-1]
+            line = encode.with_tag(tagged.source, tagged.t_meas_s, stuck)
+        out.append((channel, source, line, t_arrival))
+    return out
+
+
+def heading_errors_deg(states):
+    truth = read_truth(ZIGZAG_MCAP)
+    t = np.array([s.t_s for s in states])
+    psi = np.interp(t, truth["t"], np.unwrap(truth["lf_heading_rad"]))
+    err = [math.degrees(math.remainder(s.values["heading_rad"] - p, 2 * math.pi)) for s, p in zip(states, psi)]
+    return t - truth["t"][0], np.array(err)
+
+
+def test_a_frozen_gyrocompass_is_alerted_not_fused_and_the_heading_dead_reckoned(ships):
+    outputs, stream = run(ships, frozen_compass(list(raw_samples(ZIGZAG_TEXT)), 100.0, 160.0))
+    nav = stream.navigator
+    states = [o for o in outputs if o.kind == "state"]
+    t, err = heading_errors_deg(states)
+    t_first = states[0].t_s - t[0]  # the log's first line
+    alerts = [a for a in nav.health_report()["alerts"] if a["id"] == "frozen"]
+    assert [a["stream"] for a in alerts] == ["HE01:heading"]
+    assert alerts[0]["since_s"] - (t_first + 100.0) <= 10.0  # alerted within 10 s
+    assert alerts[0]["state"] == "cleared"  # live again after the freeze
+    frozen = (t > 100.0) & (t < 160.0)
+    assert np.max(np.abs(err[frozen])) < 1.0
+    modes = [s.values["mode"] for s, tt in zip(states, t) if alerts[0]["since_s"] - t_first + 2.5 < tt < 160.0]
+    assert set(modes) == {"no_heading"}
+    assert {s.values["mode"] for s, tt in zip(states, t) if 170.0 < tt} == {"full"}
+    assert nav.health.sources["HE01:heading"].rejections["frozen"] > 0
+    assert not [o for o in outputs if o.kind == "event" and o.values["event"] == "covariance_reset"
+                and o.values["stream"] == "HE01:heading" and 100.0 < o.t_s - t_first < 160.0]
+
+
+def test_an_alert_is_active_then_acknowledged_then_cleared_and_active_again_when_raised_anew():
+    alerts = AlertList()
+    alerts.raise_(AlertId.FROZEN, "HE01:heading", 10.0)
+    alerts.raise_(AlertId.FROZEN, "HE01:heading", 11.0)  # still the same alert: since 10 s
+    assert alerts.state(AlertId.FROZEN, "HE01:heading") is AlertState.ACTIVE and alerts.standing("HE01:heading")
+    assert alerts.acknowledge(AlertId.FROZEN, "HE01:heading", 12.0)
+    assert not alerts.acknowledge(AlertId.FROZEN, "HE01:heading", 12.5)  # nothing active left to acknowledge
+    assert alerts.state(AlertId.FROZEN, "HE01:heading") is AlertState.ACKNOWLEDGED
+    alerts.clear(AlertId.FROZEN, "HE01:heading", 20.0)
+    assert not alerts.standing("HE01:heading")
+    assert alerts.as_list() == [{"id": "frozen", "stream": "HE01:heading", "state": "cleared", "since_s": 10.0,
+                                 "changed_s": 20.0}]
+    alerts.raise_(AlertId.FROZEN, "HE01:heading", 30.0)
+    assert alerts.as_list()[0]["state"] == "active" and alerts.as_list()[0]["since_s"] == 30.0

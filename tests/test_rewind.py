@@ -125,7 +125,8 @@ def test_a_copy_of_the_filter_state_is_whole_and_independent():
     values = {"t_s": 5.0, "inputs": Inputs(rudder_rad=0.1, wind_active=True), "pending_inputs": ["rudder"],
               "next_output_s": 5.1, "cov_dt": 0.3, "cov_model_based": True, "model_based": True,
               "noise_scale": {("GP01", "position"): 2.0}, "rejections_in_row": {("HE01", "heading"): 3},
-              "gga_sources": {"GP01"}, "last_fix_s": 4.0, "t_initialised": 1.0}
+              "gga_sources": {"GP01"}, "value_runs": {("HE01", "heading"): (0.5, 1.0, 4.0, 0.01)},
+              "last_fix_s": 4.0, "t_initialised": 1.0}
     assert set(values) | {"x", "p", "vru"} == {f.name for f in dataclasses.fields(FilterState)}
     for name, value in values.items():
         setattr(st, name, value)
@@ -141,10 +142,12 @@ def test_a_copy_of_the_filter_state_is_whole_and_independent():
     st.noise_scale[("GP01", "position")] = 3.0
     st.rejections_in_row.clear()
     st.gga_sources.add("GP02")
+    st.value_runs.clear()
     st.vru.update(1.1, 0.2, 0.0, None)
     assert twin.x[0] == 0.0 and twin.p[0, 0] == 2.0 and twin.inputs.rudder_rad == 0.1
     assert twin.pending_inputs == ["rudder"] and twin.noise_scale == {("GP01", "position"): 2.0}
     assert twin.rejections_in_row == {("HE01", "heading"): 3} and twin.gga_sources == {"GP01"}
+    assert twin.value_runs == {("HE01", "heading"): (0.5, 1.0, 4.0, 0.01)}
     assert twin.vru.estimate.t_s == 1.0
 
 

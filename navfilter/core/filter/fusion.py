@@ -19,7 +19,7 @@ import numpy as np
 from navfilter.core.angles import wrap_pi
 from navfilter.core.measurement import Kind, Measurement
 
-from . import ekf
+from . import detectors, ekf
 from .health import FAULTS, HealthMonitor, Reason, SourceHealth
 from .options import FilterOptions
 from .outputs import Output
@@ -84,7 +84,7 @@ class Fusion:
     def rejected(self, st: FilterState, m: Measurement, h: SourceHealth, reason: Reason) -> None:
         """A rejection: counted, and a fault also lengthens the stream's run of rejections (the lock-out's)."""
         self.health.rejected(h, reason)
-        if reason in FAULTS:
+        if reason in FAULTS:  # (not FROZEN: a stuck stream is never consistent with itself, so never re-opens)
             stream = (m.source, m.kind)
             st.rejections_in_row[stream] = st.rejections_in_row.get(stream, 0) + 1
 
@@ -107,6 +107,10 @@ class Fusion:
             if m.values.get("quality", 1) == 0:
                 self.rejected(st, m, h, Reason.LOW_QUALITY)
                 return
+        elif kind is Kind.HEADING and detectors.frozen(st.value_runs, (m.source, kind), m.values.get("heading_rad", math.nan),
+                                             m.t_meas_s, float(st.x[S.R]), abs(float(st.x[S.U])), self.options.frozen):
+            self.rejected(st, m, h, Reason.FROZEN)
+            return
         rates = None
         if kind in _LAGGED_KINDS:
             rates, _ = self.process.derivative(st.x, st.inputs, st.model_based)

@@ -3,6 +3,9 @@
 Status per source: ok -> suspect (``suspect_after`` consecutive rejections) -> failed
 (``failed_after``); timed_out when nothing arrived for the kind's timeout; back to ok after
 ``recover_after`` consecutive accepted measurements. Every rejection has a reason and a count.
+A stuck value (``frozen``, detectors.py) fails the stream at once; it and a run of gate rejections
+(``persistent_gating``: a step or a drift) raise a typed alert (alerts.py), cleared when the stream
+is back to ok.
 
 Health is counted once per measurement: a measurement fused again after a rewind (the timeline
 clears ``counting`` for it) changes no counter and no status. It says how the devices behaved as
@@ -16,6 +19,8 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from enum import Enum
+
+from .alerts import AlertId, AlertList
 
 
 class Status(str, Enum):
@@ -38,6 +43,7 @@ class Reason(str, Enum):
     NUMERICAL = "numerical"
     LOW_QUALITY = "low_quality"
     INCOMPLETE = "incomplete"
+    FROZEN = "frozen"  # a stuck value (detectors.py): the stream is failed, its alert raised
     DUPLICATE_FIX = "duplicate_fix"  # an RMC position repeating its source's GGA fix: neither accepted nor a fault
     # the shared stream's own (a sample or line it cannot time, decode or place)
     CLOCK_OFFSET = "clock_offset"
@@ -58,6 +64,7 @@ DEFAULT_TIMEOUT_S = 5.0
 @dataclass
 class SourceHealth:
     kind: str
+    key: str = ""  # "<source>:<kind>" (the alerts name it)
     status: Status = Status.OK
     last_received_s: float = -math.inf
     last_accepted_s: float = -math.inf
@@ -93,6 +100,7 @@ class HealthMonitor:
         self.policy, self.timeouts_s = policy, timeouts_s
         self.sources: dict[str, SourceHealth] = {}
         self.rejections = Counter()
+        self.alerts = AlertList()
         self.counting = True  # False while a measurement is fused again after a rewind (module docstring)
 
     def source(self, name: str, kind: str) -> SourceHealth:
@@ -100,7 +108,7 @@ class HealthMonitor:
         key = f"{name}:{kind}"
         h = self.sources.get(key)
         if h is None:
-            h = self.sources[key] = SourceHealth(kind)
+            h = self.sources[key] = SourceHealth(kind, key)
         return h
 
     def received(self, name: str, kind: str, t_s: float) -> SourceHealth:
@@ -122,6 +130,8 @@ class HealthMonitor:
             h.nis_count += 1
         if h.status is not Status.OK and h.accepted_run >= self.policy.recover_after:
             h.status = Status.OK
+            self.alerts.clear(AlertId.FROZEN, h.key, t_s)
+            self.alerts.clear(AlertId.PERSISTENT_GATING, h.key, t_s)
         elif h.status is Status.TIMED_OUT:
             h.status = Status.SUSPECT
 
@@ -139,6 +149,11 @@ class HealthMonitor:
                 h.status = Status.FAILED
             elif h.consecutive_rejections >= self.policy.suspect_after:
                 h.status = Status.SUSPECT
+            if reason is Reason.GATE and h.consecutive_rejections >= self.policy.suspect_after:
+                self.alerts.raise_(AlertId.PERSISTENT_GATING, h.key, h.last_received_s)
+        elif reason is Reason.FROZEN:  # alive but wrong: failed at once, and not a run the lock-out may end
+            h.status, h.accepted_run = Status.FAILED, 0
+            self.alerts.raise_(AlertId.FROZEN, h.key, h.last_received_s)
 
     def restart_run(self, h: SourceHealth) -> None:
         """The filter re-opened the states the stream measures (lock-out recovery): its run starts again."""

@@ -184,4 +184,5 @@ class Navigator:
         t = self.t_s or 0.0
         mode_name, since_fix = self.mode(t)
         return {"t": t, "mode": mode_name, "time_since_fix_s": since_fix, "rejections": dict(self.health.rejections),
-                "sources": {name: h.as_dict(t) for name, h in self.health.sources.items()}}
+                "sources": {name: h.as_dict(t) for name, h in self.health.sources.items()},
+                "alerts": self.health.alerts.as_list()}

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .detectors import FrozenOptions
 from .health import HealthPolicy
 from .model import ProcessNoise
 from .updates import NoiseInflation
@@ -27,6 +28,7 @@ class FilterOptions:
         "position": 3.0, "ground_velocity": 3.0, "heading": 2.0, "rate_of_turn": 2.0, "water_speed": 5.0,
         "attitude": 2.0, "rudder": 3.0, "shaft": 5.0, "torque": 5.0, "position_sigma": 5.0, "wind": 10.0})
     health: HealthPolicy = HealthPolicy()
+    frozen: FrozenOptions = FrozenOptions()  # the stuck-value detector of the gyrocompass (detectors.py)
     noise: ProcessNoise = ProcessNoise()
     inflation: NoiseInflation = NoiseInflation()
     wind: WindInputOptions = WindInputOptions()  # the anemometer as a known wind-load input (with [anemometer])

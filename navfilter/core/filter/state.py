@@ -122,6 +122,7 @@ class FilterState:
     noise_scale: dict = field(default_factory=dict)  # (source, kind) -> adapted unmodelled-motion variance scale
     rejections_in_row: dict = field(default_factory=dict)  # (source, kind) -> faults in a row (the lock-out)
     gga_sources: set = field(default_factory=set)  # sources whose fixes come as GGA (their RMC repeats them)
+    value_runs: dict = field(default_factory=dict)  # (source, kind) -> run of identical values (detectors.py)
     last_fix_s: float = -math.inf  # time of the last accepted GPS fix
     t_initialised: float = math.inf  # the alignment runs from here
 
@@ -129,4 +130,4 @@ class FilterState:
         return FilterState(self.x.copy(), self.p.copy(), self.vru.copy(), self.t_s, replace(self.inputs),
                            list(self.pending_inputs), self.next_output_s, self.cov_dt, self.cov_model_based,
                            self.model_based, dict(self.noise_scale), dict(self.rejections_in_row),
-                           set(self.gga_sources), self.last_fix_s, self.t_initialised)
+                           set(self.gga_sources), dict(self.value_runs), self.last_fix_s, self.t_initialised)
