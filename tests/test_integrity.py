@@ -41,6 +41,26 @@ def shift_gps(samples, shift_north_m, t0_s, t1_s=math.inf):
     return out
 
 
+def drift_gps(samples, rate_mps, t0_s):
+    """Every GGA and RMC position from t0 s after the first line on drifts north at ``rate_mps``."""
+    out, first = [], None
+    for channel, source, line, t_arrival in samples:
+        tagged, reading = decode.parse_line(line)
+        first = tagged.t_meas_s if first is None else first
+        dt = tagged.t_meas_s - first - t0_s
+        if reading.kind in ("GGA", "RMC") and dt > 0.0:
+            v = reading.values
+            lat = v["lat_rad"] + rate_mps * dt / 6_371_000.0
+            if reading.kind == "GGA":
+                sentence = encode.gga(tagged.t_meas_s, lat, v["lon_rad"], v["quality"], v["n_sats"], v["hdop"],
+                                      v["alt_m"])
+            else:
+                sentence = encode.rmc(tagged.t_meas_s, lat, v["lon_rad"], v["sog_mps"], v["cog_rad"])
+            line = encode.with_tag(tagged.source, tagged.t_meas_s, sentence)
+        out.append((channel, source, line, t_arrival))
+    return out
+
+
 def run(ships, samples, **limits):
     stream = make_stream(ships["zeefakkel"], load_sensor_suite("full"), datum=DATUM, **limits)
     outputs = []
@@ -238,3 +258,11 @@ def test_an_alert_is_active_then_acknowledged_then_cleared_and_active_again_when
                                  "changed_s": 20.0}]
     alerts.raise_(AlertId.FROZEN, "HE01:heading", 30.0)
     assert alerts.as_list()[0]["state"] == "active" and alerts.as_list()[0]["since_s"] == 30.0
+
+
+def test_a_slowly_drifting_gps_raises_a_persistent_gating_alert(ships, survey):
+    outputs, stream = run(ships, drift_gps(survey, 1.0, 300.0))  # 1 m/s: 300 m by the end of the survey
+    gating = [a for a in stream.navigator.health_report()["alerts"] if a["id"] == "persistent_gating"]
+    assert [(a["stream"], a["state"]) for a in gating] == [("GP01:position", "active")]  # still drifting
+    states = [o for o in outputs if o.kind == "state"]
+    assert states[-1].values["mode"] == "dead_reckoning"

@@ -179,12 +179,17 @@ class LiveStream:
         self.counts.lines += 1
         try:
             parsed = self._decode_line(line)
-            t_meas_s = self._time_of(parsed.tag_time_s, t_arrival_s, parsed.tag_source or source)
-            self._advance_ahead(t_meas_s, t_arrival_s, fed)
-            sentence = parsed.sentence()
+            if parsed.tag_time_s is None and t_arrival_s is None:  # untimed: the line before's time, no move
+                sentence = parsed.sentence()
+                t_meas_s = self._time_of(None, None, parsed.tag_source or source)
+            else:
+                t_meas_s = self._time_of(parsed.tag_time_s, t_arrival_s, parsed.tag_source or source)
+                self._advance_ahead(t_meas_s, t_arrival_s, fed)
+                sentence = parsed.sentence()
         except Rejected as rejected:
             self._reject(rejected, fed)
             return
+        self._took(t_meas_s)
         found = sentence.to_measurements(parsed.tag_source or source or sentence.talker or "unknown", t_meas_s,
                                          t_meas_s if t_arrival_s is None else t_arrival_s)
         if not found:
@@ -203,6 +208,7 @@ class LiveStream:
         except Rejected as rejected:
             self._reject(rejected, fed)
             return
+        self._took(t_meas_s)
         self._measurement(replace(m, t_meas_s=t_meas_s, t_arrival_s=t_meas_s if t_arrival_s is None
                                   else t_arrival_s), fed)
 
@@ -228,10 +234,13 @@ class LiveStream:
         off = self.time_guard.check(t_meas_s, source)
         if off is not None:
             raise Rejected(off, f"time {t_meas_s:.3f} s is off the stream's time {self.time_guard.reference():.3f} s")
+        return t_meas_s
+
+    def _took(self, t_meas_s: float) -> None:
+        """A decoded line's or message's time: the time of the untimed lines after it."""
         self._t_last_s = t_meas_s
         if self._t_first_s is None:
             self._t_first_s = t_meas_s
-        return t_meas_s
 
     # ------------------------------------------------------------------------------- filter
     def _measurement(self, m: Measurement, fed: Fed) -> None:
