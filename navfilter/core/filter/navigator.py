@@ -111,6 +111,9 @@ class Navigator:
         """Check and queue a measurement (rejections are counted, never raised)."""
         health = self.health.received(m.source, m.kind.value, m.t_meas_s)
         reason = self._intake.refusal(m)
+        t_s = self.timeline.state.t_s
+        if reason is None and t_s is not None and m.t_meas_s - t_s > self.options.max_ahead_s:
+            reason = Reason.FUTURE_TIME  # a jump beyond the bound: never a prediction of hours
         if reason is None:
             reason = self.timeline.place(m)
         if reason is not None:
@@ -119,13 +122,21 @@ class Navigator:
     def advance(self, t_horizon_s: float) -> list[Output]:
         """Fuse every queued measurement measured at or before the horizon; return the new outputs."""
         outputs: list[Output] = []
+        t_s = self.timeline.state.t_s
+        if t_s is not None:  # bounded work per call: a horizon far ahead is reached over several calls
+            t_horizon_s = min(t_horizon_s, t_s + self.options.max_advance_s)
         self.timeline.process_until(t_horizon_s, self._process, outputs)
         return outputs
 
     def flush(self) -> list[Output]:
         """Fuse everything still queued (the queue is a heap: its last element is not the latest)."""
-        queue = self.timeline.queue
-        return self.advance(max(item[0] for item in queue)) if queue else []
+        queue, outputs = self.timeline.queue, []
+        while queue:  # several advances when the queue reaches beyond max_advance_s (at most max_ahead_s)
+            t_before = self.timeline.state.t_s
+            outputs.extend(self.advance(max(item[0] for item in queue)))
+            if self.timeline.state.t_s == t_before:
+                break  # nothing moved (the queue cannot be reached): never loop
+        return outputs
 
     def _process(self, m: Measurement, outputs: list[Output]) -> None:
         st = self.timeline.state
@@ -144,6 +155,10 @@ class Navigator:
             self.timeline.predict_to(m.t_meas_s, outputs)
             self._propagator.flush_covariance(st)
         if kind is Kind.ATTITUDE:
+            if st.t_s is not None:
+                # at its own time: the VRU's tilt-error lag is driven by the prediction, so an attitude applied
+                # at wherever the horizon stopped would make the result depend on the horizons
+                self.timeline.predict_to(m.t_meas_s, outputs)
             estimate = st.vru.update(m.t_meas_s, m.values.get("roll_rad", 0.0), m.values.get("pitch_rad", 0.0),
                                      m.values.get("heave_m"))
             st.inputs.roll_lf_rad = estimate.roll_lf_rad
@@ -169,4 +184,5 @@ class Navigator:
         t = self.t_s or 0.0
         mode_name, since_fix = self.mode(t)
         return {"t": t, "mode": mode_name, "time_since_fix_s": since_fix, "rejections": dict(self.health.rejections),
-                "sources": {name: h.as_dict(t) for name, h in self.health.sources.items()}}
+                "sources": {name: h.as_dict(t) for name, h in self.health.sources.items()},
+                "alerts": self.health.alerts.as_list()}
