@@ -203,8 +203,9 @@ def test_a_real_jump_of_a_text_log_agreed_by_two_sources_is_taken(ships):
 
 
 # ------------------------------------------------------------------------------------------- detectors
-def frozen_compass(samples, t0_s, t1_s):
-    """The gyrocompass's HDT lines from t0 to t1 s into the log repeat the one at t0 (a stuck compass)."""
+def frozen_compass(samples, t0_s, t1_s, rot_too=False):
+    """The gyrocompass's HDT lines from t0 to t1 s into the log repeat the one at t0 (a stuck compass); with
+    ``rot_too`` its ROT lines say 0 then (the whole unit stuck, as a failed follow-up leaves it)."""
     out, first, stuck = [], None, None
     for channel, source, line, t_arrival in samples:
         tagged, reading = decode.parse_line(line)
@@ -212,6 +213,8 @@ def frozen_compass(samples, t0_s, t1_s):
         if reading.kind == "HDT" and t0_s <= tagged.t_meas_s - first <= t1_s:
             stuck = stuck or line.split("\\")[-1]
             line = encode.with_tag(tagged.source, tagged.t_meas_s, stuck)
+        elif rot_too and reading.kind == "ROT" and t0_s <= tagged.t_meas_s - first <= t1_s:
+            line = encode.with_tag(tagged.source, tagged.t_meas_s, encode.rot(0.0, talker=line.split("\\")[-1][1:3]))
         out.append((channel, source, line, t_arrival))
     return out
 
@@ -242,6 +245,26 @@ def test_a_frozen_gyrocompass_is_alerted_not_fused_and_the_heading_dead_reckoned
     assert nav.health.sources["HE01:heading"].rejections["frozen"] > 0
     assert not [o for o in outputs if o.kind == "event" and o.values["event"] == "covariance_reset"
                 and o.values["stream"] == "HE01:heading" and 100.0 < o.t_s - t_first < 160.0]
+
+
+def test_a_frozen_gyrocompass_whose_rot_says_zero_is_refused_whole_and_the_heading_dead_reckoned(ships):
+    """The whole unit stuck (heading frozen, ROT 0): its ROT goes with its heading, or the false zero rate holds
+    the filter's turn and the heading error grows to >10 deg in the zig-zag's 60 s."""
+    samples = frozen_compass(list(raw_samples(ZIGZAG_TEXT)), 100.0, 160.0, rot_too=True)
+    outputs, stream = run(ships, samples)
+    nav = stream.navigator
+    states = [o for o in outputs if o.kind == "state"]
+    t, err = heading_errors_deg(states)
+    t_first = states[0].t_s - t[0]
+    alerts = [a for a in nav.health_report()["alerts"] if a["id"] == "frozen"]
+    assert alerts and alerts[0]["since_s"] - (t_first + 100.0) <= 10.0
+    assert nav.health.sources["HE01:rate_of_turn"].rejections["frozen"] > 0
+    frozen = (t > 100.0) & (t < 160.0)
+    # no gyro output at all: the heading is dead-reckoned by the ship model and GPS; its own 1 sigma reaches ~1 deg
+    # in the 60 s, and the error stays inside 1.5 sigma of it (13.8 deg when the stuck ROT was believed)
+    sigma = np.degrees([s.values["sigma_heading_rad"] for s in states])
+    assert np.max(np.abs(err[frozen])) < 1.5 and np.all(np.abs(err[frozen]) < 1.5 * sigma[frozen])
+    assert {s.values["mode"] for s, tt in zip(states, t) if 170.0 < tt} == {"full"}
 
 
 def test_an_alert_is_active_then_acknowledged_then_cleared_and_active_again_when_raised_anew():

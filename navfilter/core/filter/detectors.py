@@ -6,6 +6,12 @@ reset of the lock-out would even re-accept it. It is caught against the filter's
 the ROT and the model): identical values for ``min_s`` while the filter turns by ``turn_rad``, or identical
 values for ``still_s`` while the ship moves (a live compass on a moving ship shows at least its wave yaw).
 The run is kept in the filter state (a rewind repeats it); the verdict goes to health as a typed alert.
+
+A frozen heading condemns the device, not only the one sentence: a gyrocompass's ROT comes from the same
+sensing element and follow-up, and a stuck unit typically holds ROT at its last value (often 0). Left in,
+that false rate holds the filter's turn at zero. So a ROT of the same source that also repeats one value
+(``repeating``) is refused while the heading stays frozen (``device_frozen``), and the heading is
+dead-reckoned from the ship model and GPS; a ROT that stays alive (its values move) is still fused.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ class FrozenOptions:
     turn_rad: float = math.radians(2.0)  # ... while the filter turned this far (20 quanta of a 0.1 deg HDT)
     still_s: float = 30.0  # or identical this long ...
     moving_mps: float = 1.0  # ... while the ship moves at least this fast
+    device_age_s: float = 2.0  # a frozen heading this recent condemns the same source's ROT (the heading timeout)
 
 
 def frozen(runs: dict, stream: tuple, value: float, t_s: float, rate_rad_s: float, speed_mps: float,
@@ -28,11 +35,29 @@ def frozen(runs: dict, stream: tuple, value: float, t_s: float, rate_rad_s: floa
     and say whether it is frozen."""
     run = runs.get(stream)
     if run is None or run[0] != value:
-        runs[stream] = (value, t_s, t_s, 0.0)
+        runs[stream] = (value, t_s, t_s, 0.0, False)
         return False
-    _, t0, t_prev, turn = run
+    _, t0, t_prev, turn, _ = run
     turn += rate_rad_s * (t_s - t_prev)
-    runs[stream] = (value, t0, t_s, turn)
     duration = t_s - t0
-    return (duration >= options.min_s and abs(turn) >= options.turn_rad) or \
+    verdict = (duration >= options.min_s and abs(turn) >= options.turn_rad) or \
         (duration >= options.still_s and speed_mps >= options.moving_mps)
+    runs[stream] = (value, t0, t_s, turn, verdict)
+    return verdict
+
+
+def repeating(runs: dict, stream: tuple, value: float, t_s: float) -> float:
+    """Seconds the stream has repeated ``value`` (0 at a new value); the run is kept in ``runs``."""
+    run = runs.get(stream)
+    if run is None or run[0] != value:
+        runs[stream] = (value, t_s, t_s, 0.0, False)
+        return 0.0
+    runs[stream] = (value, run[1], t_s, 0.0, False)
+    return t_s - run[1]
+
+
+def device_frozen(runs: dict, stream: tuple, t_s: float, max_age_s: float) -> bool:
+    """Whether ``stream`` (the device's heading) was judged frozen at its latest reading, at most
+    ``max_age_s`` before ``t_s`` (a compass that went silent after freezing is the time-out's case)."""
+    run = runs.get(stream)
+    return run is not None and run[4] and 0.0 <= t_s - run[2] <= max_age_s

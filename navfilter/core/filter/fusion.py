@@ -111,6 +111,12 @@ class Fusion:
                                              m.t_meas_s, float(st.x[S.R]), abs(float(st.x[S.U])), self.options.frozen):
             self.rejected(st, m, h, Reason.FROZEN)
             return
+        elif kind is Kind.RATE_OF_TURN and detectors.repeating(st.value_runs, (m.source, kind),
+                                                               m.values.get("rate_rad_s", math.nan), m.t_meas_s) \
+                >= self.options.frozen.min_s and detectors.device_frozen(
+                    st.value_runs, (m.source, Kind.HEADING), m.t_meas_s, self.options.frozen.device_age_s):
+            self.rejected(st, m, h, Reason.FROZEN)  # the same gyrocompass stuck whole: its rate is stuck too
+            return
         rates = None
         if kind in _LAGGED_KINDS:
             rates, _ = self.process.derivative(st.x, st.inputs, st.model_based)
