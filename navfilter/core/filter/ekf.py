@@ -5,9 +5,9 @@ F (n, n) discrete transition Jacobian, Q (n, n) discrete process noise, z (m,) m
 h (m,) predicted measurement, H (m, n) measurement Jacobian, R (m, m) noise, y = z - h
 innovation (angles wrapped), S = H P H^T + R, K = P H^T S^-1, NIS = y^T S^-1 y.
 
-filterpy (Labbe) is the oracle in tests: its ``ExtendedKalmanFilter.update`` computes the same
-x and P; it has no gating, angle wrapping, Joseph form or variable time steps, so the filter
-owns these steps (README: "filterpy").
+filterpy (Labbe) is the oracle in tests only: its ``ExtendedKalmanFilter.update`` (Joseph form too)
+computes the same x and P. It has no gating, angle wrapping, consider states or variable time steps,
+so the filter owns these steps (docs/architecture.md, "filterpy").
 
 The filter's own prediction and update run in compiled kernels (``kernels``: the covariance prediction
 of ``van_loan_discretise`` + ``predict_covariance``, which stay here as their numpy reference, and the
