@@ -50,11 +50,11 @@ class ProcessNoise:
     # wind is held and low-passed; the wave drift's slow variation). Monte-Carlo NEES velocity 1.15 with 1e-4 (below
     # its band), 1.44 with 2e-4 (1.27 since the simulated compass lag is exact); 5e-4 is consistent too but lets u
     # follow the measurements instead of the force states, and the Mariner's GPS + log 300 s outage errors grow 2-5x
-    # (README)
+    # (docs/tuning.md)
     model_yaw_accel_rad2_s3: float = 2e-7
     kinematic_accel_m2_s3: float = 4e-3  # constant-velocity model: manoeuvres are noise
     kinematic_yaw_accel_rad2_s3: float = 4e-6  # a zig-zag's turn-rate changes: kinematic ROT NEES 14.4 at 4e-7,
-    # 3.9 at 4e-6 (README)
+    # 3.9 at 4e-6 (docs/tuning.md)
     current_sigma_mps: float = 0.3  # tidal current: changes by ~0.1 m/s in 10 min
     current_tau_s: float = 3600.0
     gyro_bias_rad2_s: float = 1e-11
@@ -69,7 +69,7 @@ class ProcessNoise:
     # in beam seas, yaw 1.5e-5 / 3.5e-5 rad/s^2, Zeefakkel; the Mariner's are smaller) and the error of the wind
     # load from the anemometer (3 % scale, 2 deg offset and noise, 5 s hold, gusts: measured rms 1.4e-4, 7.6e-4
     # and 4e-5 in a beam wind, ~3e-4 m/s^2 in surge in a 10 m/s head wind). In quadrature that is 1.8e-4 / 4e-4
-    # (surge), 1.3e-3 / 2.6e-3 (sway, beam seas) and 4e-5 / 5e-5 (yaw) at sea state 3 / 4 (README, "anemometer");
+    # (surge), 1.3e-3 / 2.6e-3 (sway, beam seas) and 4e-5 / 5e-5 (yaw) at sea state 3 / 4 (docs/tuning.md);
     # above sea state 4 the drift outgrows these sigmas (it goes with Hs^2).
     force_surge_sigma_wind_mps2: float = 5e-4
     force_sway_sigma_wind_mps2: float = 2e-3

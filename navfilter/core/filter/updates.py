@@ -57,11 +57,9 @@ class NoiseInflation:
     rate_rad2_s2: float = math.radians(0.05) ** 2  # not adapted (the ROT's innovations set the wave yaw):
     # the follow-up lag of the low-frequency yaw acceleration (tau r', up to 0.1 deg/s in a zig-zag), vibration
     water_speed_m2_s2: float = 0.00025  # the calm-sea nominal, adapted up by the innovations (x1..25; the log's own
-    # residual on the simulator at sea state 3 is 0.043 m/s). It was 0.01 while the EKF drifted the log scale and
-    # offsets along (1 + k) u + b = const through the transverse row's dh/dk (see _water_speed); with k estimated
-    # from the longitudinal row only, k and b stay at the truth (Zeefakkel survey). With the model's unexplained
-    # acceleration at 2e-4 (model.ProcessNoise) the outage medians model/kinematic are GPS 60 s 0.30, GPS 300 s
-    # 0.18, GPS + log 300 s 0.06 (0.01 before the fix: 0.37, 0.29, 0.07) and every NEES and NIS is in its band (README)
+    # residual on the simulator at sea state 3 is 0.043 m/s). Small, because k is estimated from the longitudinal
+    # row only (see _water_speed): a larger nominal only lets the log pull u; the outage and consistency figures it
+    # gives are in docs/results.md, the reasoning in docs/tuning.md
 
 
 class MeasurementModels:

@@ -21,7 +21,7 @@ Filter side: :func:`level_air_velocity` undoes the tilt, :func:`apparent_air_vel
 into the air-velocity vector, and :func:`sensor_velocity_body` is the sensor's own motion from the
 filter state; the filter forms the true wind from these (``navfilter.core.filter.wind_input``). The
 filter does not estimate the device's scale, offset or flow distortion: they are part of the error
-budget of the wind load (README, "anemometer").
+budget of the wind load (docs/tuning.md).
 """
 
 from __future__ import annotations
