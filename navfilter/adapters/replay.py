@@ -7,6 +7,17 @@ arrival times minus ``fusion_delay_s``. Text logs carry no arrival time: the TAG
 stands in for it (lines without a TAG block take the last seen time). ``--withhold DEVICE@T0-T1``
 drops that device's lines measured between T0 and T1 seconds after the first message (outage
 tests); a measurement kind (e.g. ``position``) in place of the device drops only that kind.
+
+Clock check (``check_clock``): a log's arrival (MCAP log) times and its TAG times are one clock
+only if the log was written as the lines were measured. A recording made while an old trial was
+played (``navfilter record`` beside ``navfilter play``) logs wall-clock arrivals of years-old TAG
+times; fed as they are, the horizon would have to predict across those years. So the offsets
+arrival - TAG of the first ``CLOCK_CHECK_SAMPLES`` timed samples are looked at: a median within
+``SAME_CLOCK_S`` of 0 is one clock (kept); a larger median that most offsets agree with (within
+``SAME_CLOCK_S``) is a constant offset, and the arrival times are re-based onto the measurement
+clock (arrival - median, so the fusion delay still holds back late lines as it did when they were
+recorded); offsets that do not agree are no clock at all, and the log is replayed as a text log
+(TAG times only). ``run_replay`` reports the re-basing or the fall-back in one line.
 """
 
 from __future__ import annotations
@@ -14,21 +25,28 @@ from __future__ import annotations
 import csv
 import json
 import math
+import statistics
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator
 
 from navfilter.adapters.mcap.trial_log import NMEA_TOPIC_PREFIX, TrialLogWriter, iter_messages, read_metadata
 from navfilter.adapters.nmea0183 import decode
 from navfilter.adapters.nmea0183.to_measurement import to_measurements
 from navfilter.adapters.zenoh.keys import decode_json_measurement
 from navfilter.core.filter.navigator import DEVICE_OF_KIND, FilterOptions, Navigator, Output
-from navfilter.core.filter.stream import JSON, NMEA, LiveStream, ParsedLine, ParsedSentence, Rejected, StreamCounts
+from navfilter.core.filter.stream import FUSION_DELAY_S, JSON, NMEA, LiveStream, ParsedLine, ParsedSentence, Rejected, StreamCounts
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Measurement
 
 JSON_TOPIC_PREFIX = "/json/"
+CLOCK_CHECK_SAMPLES = 500
+"""Timed samples at the start of a log whose arrival - TAG offsets decide its clock (check_clock)."""
+SAME_CLOCK_S = 5.0
+"""Offsets within this of their median are one clock (transport delays and a recorder's queue stay well inside)."""
+CLOCK_AGREEMENT = 0.9
+"""Share of the checked offsets that must agree with their median for a constant offset to be re-based."""
 ESTIMATE_CSV_COLUMNS = ("t", "lat", "lon", "north_m", "east_m", "heading_deg", "sog_mps", "cog_deg", "u_mps", "v_mps",
                         "r_dps", "current_n_mps", "current_e_mps", "roll_deg", "pitch_deg", "heave_m",
                         "sigma_north_m", "sigma_east_m", "sigma_heading_deg", "mode")
@@ -103,7 +121,7 @@ def withholding(withhold: Iterable[Withhold]):
     return drop if windows else None
 
 
-def make_stream(ship, suite, options: FilterOptions = FilterOptions(), fusion_delay_s: float = 0.5,
+def make_stream(ship, suite, options: FilterOptions = FilterOptions(), fusion_delay_s: float = FUSION_DELAY_S,
                 datum: Datum | None = None, withhold: Iterable[Withhold] = (), on_state=None, **limits) -> LiveStream:
     """The shared live stream (navfilter.core.filter.stream) with the NMEA 0183 and JSON decoders.
 
@@ -140,15 +158,96 @@ def metadata_datum(path: Path) -> Datum | None:
     return None
 
 
-def run_replay(path: Path, ship, suite, options: FilterOptions = FilterOptions(), withhold=(), fusion_delay_s=0.5,
-               datum: Datum | None = None, progress=None):
+Sample = tuple[str, str, "bytes | str", "float | None"]
+"""(channel, source, payload, arrival_s or None), as ``raw_samples`` gives and ``LiveStream.feed`` takes."""
+
+
+@dataclass(frozen=True)
+class ClockCheck:
+    """What ``check_clock`` found: ``action`` "kept" (one clock, or no arrival/TAG pairs to judge by),
+    "rebased" (arrival - ``offset_s``) or "tag_times" (arrival times dropped); ``agreeing`` share of ``checked``."""
+
+    action: str
+    offset_s: float = 0.0
+    checked: int = 0
+    agreeing: float = 1.0
+
+    def describe(self, name: str) -> str:
+        seen = f"median arrival - TAG offset {self.offset_s:.3f} s, {self.agreeing:.0%} of the first {self.checked} " \
+               f"timed samples within {SAME_CLOCK_S:g} s of it"
+        if self.action == "rebased":
+            return f"replay {name}: log times are on another clock than the TAG times ({seen}): arrival times " \
+                   f"re-based onto the measurement clock"
+        if self.action == "tag_times":
+            return f"replay {name}: log times and TAG times disagree ({seen}): log times ignored, replayed on the " \
+                   f"TAG times as a text log"
+        return f"replay {name}: log times and TAG times are one clock"
+
+
+def _tag_time(channel: str, payload: "bytes | str") -> float | None:
+    """The sample's own measurement time (first TAG ``c:`` time, JSON ``t_meas``), None without one."""
+    try:
+        if channel == JSON:
+            t = json.loads(payload).get("t_meas")
+            return float(t) if isinstance(t, (int, float)) and math.isfinite(t) else None
+        text = payload.decode("ascii") if isinstance(payload, bytes) else payload
+        for line in text.splitlines():
+            if line.strip():
+                t = decode.split_tag(line).t_meas_s
+                if t is not None:
+                    return t
+    except (ValueError, UnicodeDecodeError, AttributeError, decode.NmeaError):
+        pass  # the stream rejects (and counts) what cannot be read; it says nothing about the clock
+    return None
+
+
+def check_clock(samples: Iterable[Sample]) -> ClockCheck:
+    """Whether a log's arrival times and TAG times are one clock (module docstring)."""
+    offsets = []
+    for channel, _, payload, t_arrival_s in samples:
+        if t_arrival_s is None:
+            continue
+        t_tag_s = _tag_time(channel, payload)
+        if t_tag_s is not None:
+            offsets.append(t_arrival_s - t_tag_s)
+            if len(offsets) == CLOCK_CHECK_SAMPLES:
+                break
+    if not offsets:
+        return ClockCheck("kept")
+    median = statistics.median(offsets)
+    agreeing = sum(abs(d - median) <= SAME_CLOCK_S for d in offsets) / len(offsets)
+    if agreeing < CLOCK_AGREEMENT:
+        return ClockCheck("tag_times", median, len(offsets), agreeing)
+    return ClockCheck("kept" if abs(median) <= SAME_CLOCK_S else "rebased", median, len(offsets), agreeing)
+
+
+def on_measurement_clock(samples: Iterable[Sample], check: ClockCheck) -> Iterator[Sample]:
+    """The samples with their arrival times as ``check`` decided: kept, re-based or dropped."""
+    for channel, source, payload, t_arrival_s in samples:
+        if t_arrival_s is not None and check.action == "rebased":
+            t_arrival_s -= check.offset_s
+        elif check.action == "tag_times":
+            t_arrival_s = None
+        yield channel, source, payload, t_arrival_s
+
+
+def run_replay(path: Path, ship, suite, options: FilterOptions = FilterOptions(), withhold=(),
+               fusion_delay_s: float = FUSION_DELAY_S, datum: Datum | None = None, progress=None,
+               note: Callable[[str], None] | None = print, **limits):
     """Replay a log through the shared stream; returns (outputs, navigator, counts).
 
     The datum is the one given, else the MCAP metadata's, else the first position of the log.
-    ``progress(done, total)`` is called every 5000 samples."""
+    The log's clocks are checked first (``check_clock``); ``note`` gets the one line saying what was
+    done when its arrival times were re-based or dropped. ``progress(done, total)`` is called every
+    5000 samples. ``limits``: those of ``make_stream``."""
     path = Path(path)
-    stream = make_stream(ship, suite, options, fusion_delay_s, datum or metadata_datum(path), withhold)
+    stream = make_stream(ship, suite, options, fusion_delay_s, datum or metadata_datum(path), withhold, **limits)
     samples = list(raw_samples(path))
+    check = check_clock(samples)
+    if check.action != "kept":
+        samples = list(on_measurement_clock(samples, check))
+        if note is not None:
+            note(check.describe(path.name))
     outputs: list[Output] = []
     for i, sample in enumerate(samples):
         outputs.extend(stream.feed(*sample).outputs)
