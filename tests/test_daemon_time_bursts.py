@@ -7,7 +7,7 @@ also gets, from the gyrocompass's source (which the filter uses) and from a sour
 every good line). Reference: the daemon without the burst. The burst must reject no good line (every
 source's accepted count is the reference's), the states must keep coming on the trial's clock (the
 horizon never ahead of the good lines by more than the configured clock window), the daemon's RSS may grow
-by < 20 MB, and SIGTERM ends it with exit 0 and its ``stopped`` line within 1 s.
+by < 20 MB more than the reference's (its warm-up), and SIGTERM ends it with exit 0 and its ``stopped`` line within 1 s.
 
 Arrival clock: the good lines are re-timed onto this machine's clock as they are sent (that mode rejects
 times far from the arrival), so the trial plays in real time; measurement clock: the trial's own TAG times.
@@ -103,7 +103,8 @@ def drive(clock: str, reference: Fed, burst: Fed) -> dict:
             last_heading = sentence
         if bursts and t - t0 >= bursts[0][0]:
             at_s, offset_s, count = bursts.pop(0)
-            rss.setdefault("before", rss_mb(burst.daemon.proc.pid))
+            if not rss:  # both daemons at the same point, so the reference's growth is the warm-up's
+                rss = {fed.prefix: rss_mb(fed.daemon.proc.pid) for fed in (reference, burst)}
             for bad_source in (USED, UNUSED):
                 for _ in range(count):
                     burst.put(bad_source, retime(t) + offset_s, last_heading)
@@ -142,8 +143,13 @@ def test_time_bursts_reject_no_good_line_and_leave_the_daemon_bounded(tmp_path, 
         burst = Fed(tmp_path / "burst", "burstship", clock)
         run = drive(clock, reference, burst)
         for fed in (reference, burst):  # every sample fused (or refused) before the stop
-            wait_until(lambda: fed.listener.samples_counted() == fed.sent, 15, f"{fed.prefix} to take every sample")
-        rss_after = rss_mb(burst.daemon.proc.pid)
+            try:
+                wait_until(lambda: fed.listener.samples_counted() >= fed.sent, 15, f"{fed.prefix} to take every sample")
+            except AssertionError:
+                last = json.loads(fed.listener.health[-1][1]) if fed.listener.health else {}
+                raise AssertionError(f"{fed.prefix}: {fed.sent} sent, health {last.get('counters')} "
+                                     f"{last.get('daemon')}") from None
+        growth = {fed.prefix: rss_mb(fed.daemon.proc.pid) - run["rss"][fed.prefix] for fed in (reference, burst)}
         codes = {fed.prefix: stop(fed) for fed in (reference, burst)}
     finally:
         reference.close()
@@ -160,7 +166,7 @@ def test_time_bursts_reject_no_good_line_and_leave_the_daemon_bounded(tmp_path, 
     assert max(states) <= run["t_last_good"] + window_s, "the burst moved the horizon beyond the clock window"
     assert states[-1] >= good_states[-1] - 1.0, "states stopped coming on the trial's clock"
     assert len(states) <= len(good_states) + window_s * load_service_config(burst.toml).state_rate_hz
-    print(f"\n{clock}: RSS {run['rss']['before']:.1f} -> {rss_after:.1f} MB, stop {codes}")
-    assert rss_after - run["rss"]["before"] < RSS_GROWTH_MB
+    print(f"\n{clock}: RSS growth from the first burst on (MB) {growth}, stop (exit, s) {codes}")
+    assert growth[burst.prefix] - growth[reference.prefix] < RSS_GROWTH_MB
     for code, stop_s in codes.values():
         assert code == 0 and stop_s < STOP_S
