@@ -112,12 +112,21 @@ def test_a_constant_offset_is_found_and_rebased(tmp_path, offset_s):
     assert check.offset_s == pytest.approx(original.offset_s + offset_s, abs=1e-3)
 
 
+T0 = 1_750_000_000.0
+
+
+def played_fast(t_s: float) -> float:
+    """The log time of a recording made while the trial was played 20 times faster than real time."""
+    return T0 + 4.8e7 + (t_s - T0) / 20.0
+
+
 def test_offsets_that_do_not_agree_fall_back_to_tag_times(tmp_path):
-    path = tmp_path / "scrambled.mcap"
     jitter = random.Random(18)
-    rewrite(ZIGZAG, path, lambda i, t: t + 4.8e7 + jitter.uniform(-600.0, 600.0))
-    check = check_clock(raw_samples(path))
-    assert check.action == "tag_times" and check.agreeing < 0.9
+    for name, log_time in (("fast", lambda i, t: played_fast(t)),
+                           ("scrambled", lambda i, t: t + 4.8e7 + jitter.uniform(-600.0, 600.0))):
+        rewrite(ZIGZAG, tmp_path / f"{name}.mcap", log_time)
+        check = check_clock(raw_samples(tmp_path / f"{name}.mcap"))
+        assert check.action == "tag_times" and check.agreeing < 0.9, name
 
 
 # ---------------------------------------------------------------- replays that end, with the right estimates
@@ -138,9 +147,8 @@ def test_replay_of_a_recording_with_wall_clock_log_times_ends_and_equals_the_tri
 
 
 def test_replay_with_disagreeing_log_times_is_the_tag_time_replay(tmp_path):
-    path = tmp_path / "scrambled.mcap"
-    jitter = random.Random(7)
-    rewrite(ZIGZAG, path, lambda i, t: t + 4.8e7 + jitter.uniform(-600.0, 600.0))
+    path = tmp_path / "fast.mcap"
+    rewrite(ZIGZAG, path, lambda i, t: played_fast(t))
     rows, stdout = replay_in_child(path, tmp_path)
     assert "replayed on the TAG times as a text log" in stdout
     got = states(run_replay(path, load_ship("zeefakkel"), load_sensor_suite("full"), note=None)[0])
