@@ -14,7 +14,6 @@ times far from the arrival), so the trial plays in real time; measurement clock:
 """
 
 import json
-import os
 import signal
 import time
 from pathlib import Path
@@ -25,7 +24,6 @@ import zenoh
 from navfilter.adapters.nmea0183 import encode
 from navfilter.adapters.nmea0183.decode import split_tag
 from navfilter.adapters.zenoh.keys import nmea_key
-from navfilter.adapters.zenoh.session import loopback_config, open_session
 from navfilter.service_config import load_service_config
 from test_service import ZIGZAG_NMEA, Daemon, Listener, end, wait_until, write_configs
 
@@ -102,7 +100,7 @@ def drive(clock: str, reference: Fed, burst: Fed) -> dict:
         if "HDT" in sentence:
             last_heading = sentence
         if bursts and t - t0 >= bursts[0][0]:
-            at_s, offset_s, count = bursts.pop(0)
+            _, offset_s, count = bursts.pop(0)
             if not rss:  # both daemons at the same point, so the reference's growth is the warm-up's
                 rss = {fed.prefix: rss_mb(fed.daemon.proc.pid) for fed in (reference, burst)}
             for bad_source in (USED, UNUSED):

@@ -36,7 +36,8 @@ from navfilter.adapters.nmea0183 import decode
 from navfilter.adapters.nmea0183.to_measurement import to_measurements
 from navfilter.adapters.zenoh.keys import decode_json_measurement
 from navfilter.core.filter.navigator import DEVICE_OF_KIND, FilterOptions, Navigator, Output
-from navfilter.core.filter.stream import FUSION_DELAY_S, JSON, NMEA, LiveStream, ParsedLine, ParsedSentence, Rejected, StreamCounts
+from navfilter.core.filter.stream import (FUSION_DELAY_S, JSON, NMEA, LiveStream, ParsedLine, ParsedSentence, Rejected,
+                                          StreamCounts)
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Measurement
 
