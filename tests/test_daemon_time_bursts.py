@@ -132,8 +132,7 @@ def accepted(health: dict) -> dict[str, int]:
     return {name: s["accepted"] for name, s in health["sources"].items() if not name.startswith(UNUSED)}
 
 
-@pytest.mark.parametrize("clock", ["arrival", pytest.param("measurement", marks=pytest.mark.xfail(
-    strict=False, reason="needs the core's bounded time (h/coreint)"))])
+@pytest.mark.parametrize("clock", ["arrival", "measurement"])
 def test_time_bursts_reject_no_good_line_and_leave_the_daemon_bounded(tmp_path, clock):
     reference = Fed(tmp_path / "reference", "refship", clock)
     burst = None
