@@ -8,8 +8,9 @@ same ``LiveStream`` as replay (navfilter.adapters.replay.make_stream); its outpu
 * ``health``: JSON ``navfilter.Health`` every 1/``health_rate_hz`` s of wall time and, batched over
   ``HEALTH_BATCH_S``, when the mode or a source's status changes, and a last one at shutdown; also a
   queryable answering the latest one (what ``navfilter healthcheck`` asks: the reply names its session);
-* ``nmea/out``: GGA (quality 6 while dead reckoning), RMC, VTG, HDT, ROT of the integrated solution
-  (talker IN, TAG-blocked with its time) at ``nmea_rate_hz``;
+* ``nmea/out``: the estimate as NMEA 0183 (GGA, RMC, VTG, GNS, GST, ..., honest about dead reckoning), each
+  sentence at its ``[output.nmea.rates_hz]`` rate, TAG-blocked with its time; the same sentences on the
+  ``[output.nmea]`` UDP/TCP transports, untagged unless ``tag_blocks`` (navfilter.service_nmea);
 * ``config``: a queryable answering the running configuration; ``alive/navfilter``: liveliness token;
   ``daemon/<zid>``: liveliness token naming the daemon's zenoh session (docs/daemon.md: one daemon per prefix,
   the health's ``daemon.zid``).
@@ -61,7 +62,8 @@ from navfilter.core.measurement import Kind
 from navfilter.service_config import ServiceConfig
 from navfilter.service_intake import (JSON_TOO_DEEP, PAYLOAD_TOO_LARGE, TOO_MANY_SOURCES, most_relevant, new_sources,
                                       tag_sources)
-from navfilter.service_messages import NODE, JsonLog, finite_json, nmea_lines, percentiles_ms, state_message
+from navfilter.service_messages import NODE, JsonLog, finite_json, percentiles_ms, state_message
+from navfilter.service_nmea import DaemonNmea
 
 _LINGER_S = 0.1  # BLOCK puts drain before the session closes (loopback: well under 10 ms)
 _LOG_EVERY_S = 1.0  # at most one log line per rejection reason per second
@@ -107,7 +109,7 @@ class Daemon:
         self._latency_s: deque = deque(maxlen=5000)
         self._log_next: dict[str, float] = {}
         self._suppressed = Counter()
-        self._nmea_every = round(config.state_rate_hz / config.nmea_rate_hz)
+        self._nmea: DaemonNmea | None = None  # opened by run(), closed at its end
         self._signature = None
         self._fix_values: dict = {}
         self._started = clock()
@@ -161,6 +163,12 @@ class Daemon:
         prefix, s = self.config.prefix, self.session
         self._stop, self._stop_seen = stop, None
         daemon_token = self._claim_prefix()
+        vru = self.config.suite.vru
+        try:
+            self._nmea = DaemonNmea(self.config.nmea, NODE, vru.sentence if vru is not None else None)
+        except OSError:
+            daemon_token.undeclare()
+            raise
         watcher = s.liveliness().declare_subscriber(daemon_selector(prefix), self._on_daemon_token)
         # REMOTE: the daemon's own subscription nmea/* does not receive its nmea/out
         block = dict(congestion_control=zenoh.CongestionControl.BLOCK, allowed_destination=zenoh.Locality.REMOTE)
@@ -205,6 +213,7 @@ class Daemon:
             time.sleep(_LINGER_S)
             for declared in (token, watcher, daemon_token, *queryables, *pubs.values()):
                 declared.undeclare()
+            self._nmea.close()
             self.log("info", "stopped", **{k: v for k, v in self.counters.items()},
                      shutdown_s=time.monotonic() - self._stop_seen)
         return self.counters
@@ -221,6 +230,7 @@ class Daemon:
                 self._process(item)
             elif self._live:
                 self._log_events(self.stream.tick(self.clock()))
+            self._nmea.poll()  # TCP clients accepted and written to between estimates
             now = self.clock()
             if now >= next_look:  # changes batched: looked for (and published) at most every HEALTH_BATCH_S
                 next_look = now + HEALTH_BATCH_S
@@ -312,19 +322,16 @@ class Daemon:
                          **finite_json({k: v for k, v in out.values.items() if k != "event"}))
 
     def _publish_state(self, out: Output) -> None:
-        """The Navigator's ``on_state``: publish an estimate the moment it is made (and NMEA at its rate)."""
+        """The Navigator's ``on_state``: publish an estimate the moment it is made (and the NMEA sentences due)."""
         pubs = self._pubs
         data = json.dumps(state_message(self.config.vessel, out)).encode()
         pubs["state"].put(data)
         self._latest_state = data
-        if self.counters["states"] % self._nmea_every == 0:
-            try:
-                text = "".join(line + "\r\n" for line in nmea_lines(out.t_s, out.values, self._fix_values))
-            except ValueError as err:  # a value NMEA cannot carry: skip this output, never stop
-                self.log("error", "nmea_out_failed", t_meas=out.t_s, error=str(err))
-            else:
-                pubs["nmea"].put(text)
+        try:
+            if self._nmea.publish(out.t_s, out.values, self._fix_values, pubs["nmea"].put):
                 self.counters["nmea_out"] += 1
+        except ValueError as err:  # a value NMEA cannot carry: skip this output, never stop
+            self.log("error", "nmea_out_failed", t_meas=out.t_s, error=str(err))
         self.counters["states"] += 1
         if not self._budget_left():  # a stop waits on this step: end it (its later states are not needed)
             raise _StopBudgetSpent
@@ -364,7 +371,8 @@ class Daemon:
                          "json_messages": counts.json_messages, "states": self.counters["states"],
                          "nmea_out": self.counters["nmea_out"], "health": self.counters["health"],
                          "queue": self._samples.waiting()},
-            "latency_ms": percentiles_ms(self._latency_s), "uptime_s": now - self._started})
+            "latency_ms": percentiles_ms(self._latency_s), "uptime_s": now - self._started,
+            "nmea_out": self._nmea.stats() if self._nmea is not None else {}})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
         self.counters["health"] += 1

@@ -1,7 +1,7 @@
 """The daemon's configuration: its TOML schema, defaults and checks (``navfilter run --config``).
 
-``load_service_config(path)`` reads ``[vessel] [zenoh] [filter] [output] [timeouts_s] [daemon]`` of a TOML
-file (config/navfilter.toml documents every key) into a validated :class:`ServiceConfig`; anything unusable
+``load_service_config(path)`` reads ``[vessel] [zenoh] [filter] [output] [output.nmea] [timeouts_s] [daemon]``
+of a TOML file (config/navfilter.toml documents every key) into a validated :class:`ServiceConfig`; anything unusable
 raises :class:`ConfigError` naming the file, section and key. The defaults are the dataclass's own (the
 filter's for the model, output period and timeouts; the stream's for the fusion delay): one home each.
 """
@@ -9,7 +9,7 @@ filter's for the model, output period and timeouts; the stream's for the fusion 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from navfilter.adapters.zenoh.keys import MAX_JSON_DEPTH, check_part, vessel_prefix
@@ -21,6 +21,7 @@ from navfilter.core.filter.navigator import FilterOptions
 from navfilter.core.filter.stream import FUSION_DELAY_S
 from navfilter.core.geodesy import Datum
 from navfilter.service_intake import MAX_SOURCES
+from navfilter.service_nmea import NmeaOutConfig, nmea_defaults, parse_nmea_section
 
 CLOCKS = ("arrival", "measurement")
 MODELS = ("auto", "kinematic")
@@ -43,7 +44,6 @@ class ServiceConfig:
     max_clock_offset_s: float = 60.0
     state_rate_hz: float = 1.0 / FilterOptions.output_period_s
     health_rate_hz: float = 1.0
-    nmea_rate_hz: float = 1.0
     timeouts_s: dict | None = None
     idle: str = IDLE_STRATEGIES[0]
     source: str = "<built in code>"
@@ -52,6 +52,7 @@ class ServiceConfig:
     max_json_depth: int = MAX_JSON_DEPTH
     max_sources: int = MAX_SOURCES
     allow_network: bool = False  # [zenoh] allow_network: a LAN/TLS zenoh config, each exposure logged as a warning
+    nmea: NmeaOutConfig = field(default_factory=NmeaOutConfig)  # [output.nmea]
 
     @property
     def prefix(self) -> str:
@@ -64,11 +65,11 @@ class ServiceConfig:
 
     def as_dict(self) -> dict:
         """JSON of the running configuration (the ``config`` queryable): every setting, SI and degrees."""
-        settings = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("ship", "suite", "datum")}
+        settings = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("ship", "suite", "datum", "nmea")}
         datum = None if self.datum is None else [math.degrees(self.datum.lat_rad), math.degrees(self.datum.lon_rad)]
         zenoh_config = str(self.zenoh_config) if isinstance(self.zenoh_config, Path) else self.zenoh_config
         return settings | {"prefix": self.prefix, "datum_deg": datum, "zenoh_config": zenoh_config,
-                           "timeouts_s": dict(self.filter_options().timeouts_s)}
+                           "nmea": self.nmea.as_dict(), "timeouts_s": dict(self.filter_options().timeouts_s)}
 
 
 _FIELD_DEFAULTS = {f.name: f.default for f in fields(ServiceConfig)}
@@ -84,7 +85,7 @@ _DEFAULTS = {
     "zenoh": {"config": "zenoh.json5"} | _from_fields("allow_network"),
     "filter": _from_fields("model", "clock", "fusion_delay_s") | {"datum_deg": None}
     | _from_fields("max_clock_offset_s"),
-    "output": _from_fields("state_rate_hz", "health_rate_hz", "nmea_rate_hz"),
+    "output": _from_fields("state_rate_hz", "health_rate_hz") | {"nmea": nmea_defaults()},
     "daemon": _from_fields("idle", *_LIMITS),
     "timeouts_s": dict(FilterOptions().timeouts_s),
 }
@@ -163,13 +164,10 @@ def _build_config(path: Path, data: dict) -> ServiceConfig:
             raise ConfigError(f"[filter] datum_deg must be [lat, lon] in degrees, got {datum!r}")
         datum = Datum(math.radians(_number("[filter] datum_deg latitude", datum[0], -90.0, 90.0)),
                       math.radians(_number("[filter] datum_deg longitude", datum[1], -180.0, 180.0, low_open=False)))
-    rates = {key: _number(f"[output] {key}", out[key], 0.0, 1000.0) for key in _DEFAULTS["output"]}
-    for key in ("health_rate_hz", "nmea_rate_hz"):
-        if rates[key] > rates["state_rate_hz"]:
-            raise ConfigError(f"[output] {key} must not exceed state_rate_hz ({rates['state_rate_hz']})")
-    ratio = rates["state_rate_hz"] / rates["nmea_rate_hz"]
-    if abs(ratio - round(ratio)) > 1e-9:
-        raise ConfigError(f"[output] state_rate_hz / nmea_rate_hz must be a whole number, is {ratio:g}")
+    rates = {key: _number(f"[output] {key}", out[key], 0.0, 1000.0) for key in ("state_rate_hz", "health_rate_hz")}
+    if rates["health_rate_hz"] > rates["state_rate_hz"]:
+        raise ConfigError(f"[output] health_rate_hz must not exceed state_rate_hz ({rates['state_rate_hz']})")
+    nmea = parse_nmea_section(data.get("output", {}).get("nmea", {}))
     timeouts = {k: _number(f"[timeouts_s] {k}", v, 0.0) for k, v in merged["timeouts_s"].items()}
     base = path.resolve().parent
     if not isinstance(merged["zenoh"]["config"], str):
@@ -187,6 +185,6 @@ def _build_config(path: Path, data: dict) -> ServiceConfig:
     return ServiceConfig(vessel["name"], vessel["ship"], vessel["sensors"], ship, suite, zenoh_path, filt["model"],
                          filt["clock"], _number("[filter] fusion_delay_s", filt["fusion_delay_s"], 0.0, 60.0, False),
                          datum, _number("[filter] max_clock_offset_s", filt["max_clock_offset_s"], 0.0),
-                         rates["state_rate_hz"], rates["health_rate_hz"], rates["nmea_rate_hz"], timeouts,
+                         rates["state_rate_hz"], rates["health_rate_hz"], timeouts,
                          merged["daemon"]["idle"], str(path), **limits,
-                         allow_network=allow_network)
+                         allow_network=allow_network, nmea=nmea)

@@ -1,7 +1,6 @@
-"""What the daemon writes, encoded: its JSON log lines, ``navfilter.State`` messages and NMEA 0183 out.
+"""What the daemon writes, encoded: its JSON log lines and ``navfilter.State`` messages.
 
-Strict JSON everywhere (non-finite floats as null); NMEA 0183 of an estimate under the talker ``IN``
-(integrated navigation), TAG-blocked with the estimate's time and this node's name.
+Strict JSON everywhere (non-finite floats as null). Its NMEA 0183 output is navfilter.service_nmea's.
 """
 
 from __future__ import annotations
@@ -13,11 +12,9 @@ import threading
 import time
 from typing import Callable, TextIO
 
-from navfilter.adapters.nmea0183 import encode
 from navfilter.core.filter.navigator import Output
 
-NODE = "navfilter"
-NMEA_TALKER = "IN"  # NMEA 0183 talker of integrated navigation
+NODE = "navfilter"  # this node's name: its liveliness token and the TAG source of its NMEA output
 
 
 class JsonLog:
@@ -49,22 +46,6 @@ def finite_json(obj):
 def state_message(vessel: str, out: Output) -> dict:
     """``navfilter.State``: the estimate's values (SI, radians) with its time of validity ``t``."""
     return finite_json({"t": out.t_s, "vessel": vessel, **out.values})
-
-
-def nmea_lines(t_s: float, values: dict, fix_values: dict) -> list[str]:
-    """NMEA 0183 GGA, RMC, VTG, HDT, ROT of an estimate (IEC 61162-1), TAG-blocked with its time.
-
-    GGA quality 6 (estimated, dead reckoning) unless GPS aids the solution (mode full or no_heading),
-    then 1 with the receiver's satellites and HDOP (``fix_values`` of its last position)."""
-    aided = values["mode"] in ("full", "no_heading")
-    n_sats = int(min(max(fix_values.get("n_sats", 0), 0), 99)) if aided else 0
-    hdop = float(max(fix_values.get("hdop", 0.0), 0.0)) if aided else 0.0
-    lat, lon, sog, cog = values["lat_rad"], values["lon_rad"], values["sog_mps"], values["cog_rad"]
-    sentences = [encode.gga(t_s, lat, lon, 1 if aided else 6, n_sats, hdop, 0.0, talker=NMEA_TALKER),
-                 encode.rmc(t_s, lat, lon, sog, cog, talker=NMEA_TALKER), encode.vtg(sog, cog, talker=NMEA_TALKER),
-                 encode.hdt(values["heading_rad"], talker=NMEA_TALKER),
-                 encode.rot(values["r_radps"], talker=NMEA_TALKER)]
-    return [encode.with_tag(NODE, t_s, s) for s in sentences]
 
 
 def percentiles_ms(samples_s) -> dict:

@@ -22,10 +22,12 @@ from pathlib import Path
 import pynmea2
 import pytest
 import zenoh
+from pynmeagps import NMEAReader
 
 from navfilter.adapters.mcap.trial_log import iter_messages, load_schema
 from navfilter.adapters.nmea0183 import encode
 from navfilter.adapters.nmea0183.decode import split_tag
+from navfilter.adapters.nmea0183.estimate_out import DEFAULT_RATES_HZ, NmeaSchedule
 from navfilter.adapters.replay import make_stream, raw_samples, run_replay
 from navfilter.adapters.zenoh.config_check import check_config
 from navfilter.adapters.zenoh.keys import alive_key, json_key, nmea_key
@@ -35,7 +37,7 @@ from navfilter.config import load_sensor_suite, load_ship
 from navfilter.core.geodesy import Datum
 from navfilter.core.measurement import Kind
 from navfilter.service_config import load_service_config
-from navfilter.service_messages import nmea_lines
+from navfilter.service_nmea import NmeaOutConfig
 
 REPO = Path(__file__).resolve().parents[1]
 ZIGZAG_NMEA = REPO / "replay" / "zeefakkel-zigzag10.nmea"
@@ -248,7 +250,13 @@ def test_a_line_ahead_of_its_horizon_releases_the_states_before_its_sentence_is_
     ('[vessel]\nname = "v"\n[output]\nrate = 5\n', "[output] unknown keys ['rate']"),
     ('[vessel]\nname = "v"\n[daemon]\nidle = "poll"\n', "[daemon] idle must be one of ('sleep', 'spin')"),
     ('[vessel]\nname = "v"\n[output]\nstate_rate_hz = -1\n', "[output] state_rate_hz must be > 0"),
-    ('[vessel]\nname = "v"\n[output]\nnmea_rate_hz = 3\n', "state_rate_hz / nmea_rate_hz must be a whole number"),
+    ('[vessel]\nname = "v"\n[output]\nnmea_rate_hz = 3\n', "[output] unknown keys ['nmea_rate_hz']"),
+    ('[vessel]\nname = "v"\n[output.nmea]\ntcp = "host:port"\n', "[output.nmea] tcp: endpoint must be HOST:PORT"),
+    ('[vessel]\nname = "v"\n[output.nmea]\nudp_broadcast = 1\n', "[output.nmea] udp_broadcast must be true or false"),
+    ('[vessel]\nname = "v"\n[output.nmea]\ntalker = "in"\n', "[output.nmea]: NMEA talker must be two upper-case"),
+    ('[vessel]\nname = "v"\n[output.nmea]\nrate = 1\n', "[output.nmea] unknown keys ['rate']"),
+    ('[vessel]\nname = "v"\n[output.nmea.rates_hz]\nGSV = 1\n', "[output.nmea.rates_hz] unknown sentences ['GSV']"),
+    ('[vessel]\nname = "v"\n[output.nmea.rates_hz]\nGGA = -1\n', "[output.nmea.rates_hz] GGA must be a number >= 0"),
     ('[vessel]\nname = "v"\n[filter]\nclock = "wall"\n', "[filter] clock must be one of"),
     ('[vessel]\nname = "v/x"\n', "[vessel] name must be non-empty printable ASCII"),
     ('[vessel]\nname = "v"\n[timeouts_s]\ngps = 3\n', "[timeouts_s] unknown keys ['gps']"),
@@ -274,25 +282,10 @@ def test_shipped_config_loads_with_the_documented_defaults():
     options = config.filter_options()
     assert options.output_period_s == pytest.approx(0.1) and options.timeouts_s["position"] == 3.0
     assert (config.clock, config.fusion_delay_s) == ("arrival", 0.5)
-    assert (config.state_rate_hz, config.health_rate_hz, config.nmea_rate_hz) == (10.0, 1.0, 1.0)
+    assert (config.state_rate_hz, config.health_rate_hz) == (10.0, 1.0)
+    assert config.nmea == NmeaOutConfig() and (config.nmea.udp, config.nmea.tcp) == ("", "")  # transports off
+    assert config.nmea.rates_hz == DEFAULT_RATES_HZ and config.nmea.options("x", None).tag_blocks is False
     assert config.idle == "sleep"
-
-
-def test_nmea_output_decodes_to_the_estimate_with_pynmea2():
-    values = {"lat_rad": math.radians(52.0123456), "lon_rad": math.radians(-4.5678901), "sog_mps": 4.7, "cog_rad": -0.3,
-              "heading_rad": -0.25, "r_radps": -0.01, "mode": "full"}
-    t = 1_750_000_123.4
-    for mode, quality, sats in (("full", 1, 9), ("dead_reckoning", 6, 0)):
-        lines = nmea_lines(t, values | {"mode": mode}, {"n_sats": 9.0, "hdop": 1.2})
-        assert all(split_tag(line).t_meas_s == pytest.approx(t, abs=5e-4) for line in lines)
-        gga, rmc, vtg, hdt, rot = (pynmea2.parse(split_tag(line).sentence, check=True) for line in lines)
-        assert (gga.gps_qual, int(gga.num_sats)) == (quality, sats)
-        assert gga.latitude == pytest.approx(52.0123456, abs=2e-7)
-        assert gga.longitude == pytest.approx(-4.5678901, abs=2e-7)
-        assert float(rmc.spd_over_grnd) == pytest.approx(4.7 * 3600 / 1852, abs=0.006)
-        assert float(vtg.true_track) == pytest.approx(math.degrees(-0.3) % 360, abs=0.006)
-        assert float(hdt.heading) == pytest.approx(math.degrees(-0.25) % 360, abs=0.06)
-        assert float(rot.rate_of_turn) == pytest.approx(math.degrees(-0.01) * 60, abs=0.006)
 
 
 def test_bridge_udp_command_forwards_well_framed_lines_and_stops_on_sigterm(tmp_path):
@@ -422,16 +415,34 @@ def test_garbage_on_every_input_key_is_counted_and_the_daemon_lives_on(tag_time_
 
 
 def test_nmea_out_follows_the_published_states(tag_time_run):
-    states = {round(json.loads(p)["t"], 1): json.loads(p) for _, p in tag_time_run["listener"].states}
-    samples = tag_time_run["listener"].nmea
-    assert len(samples) == math.ceil(len(states) / 10)  # 1 Hz of the 10 Hz states
-    for _, payload in samples[5::50]:
-        lines = payload.strip().split("\r\n")
-        t = round(split_tag(lines[0]).t_meas_s, 1)
-        gga = pynmea2.parse(split_tag(lines[0]).sentence, check=True)
-        assert [split_tag(line).sentence[3:6] for line in lines] == ["GGA", "RMC", "VTG", "HDT", "ROT"]
-        assert gga.gps_qual == 1 and int(gga.num_sats) == 10
-        assert gga.latitude == pytest.approx(math.degrees(states[t]["lat_rad"]), abs=2e-7)
+    """zenoh nmea/out: the sentences due at each state's time ([output.nmea.rates_hz] defaults), TAG-blocked
+    with that time, decoding (pynmea2) to the published state; GGA quality 1 with the receiver's satellites
+    while GPS aids, the TAG source this node's name."""
+    states = {json.loads(p)["t"]: json.loads(p) for _, p in tag_time_run["listener"].states}
+    schedule = NmeaSchedule(DEFAULT_RATES_HZ)
+    expected = {t: due for t in sorted(states) if (due := schedule.due(t))}
+    samples = [payload.strip().split("\r\n") for _, payload in tag_time_run["listener"].nmea]
+    assert len(samples) == len(expected)
+    full = 0
+    for lines in samples:
+        tagged = [split_tag(line) for line in lines]
+        t = tagged[0].t_meas_s
+        state = states[min(states, key=lambda s: abs(s - t))]
+        assert all(tag.source == "navfilter" and tag.t_meas_s == pytest.approx(state["t"], abs=5e-4)
+                   for tag in tagged)
+        assert {"THS", "ROT"} <= {NMEAReader.parse(tag.sentence, validate=1).msgID for tag in tagged}
+        parsed = {p.sentence_type: p for p in (pynmea2.parse(tag.sentence, check=True) for tag in tagged
+                                               if tag.sentence[3:6] in ("GGA", "RMC", "HDT"))}
+        if "GGA" in parsed and state["mode"] == "full":
+            full += 1
+            gga = parsed["GGA"]
+            assert gga.gps_qual == 1 and int(gga.num_sats) == 10 and float(gga.horizontal_dil) > 0
+            assert gga.latitude == pytest.approx(math.degrees(state["lat_rad"]), abs=2e-7)
+            assert gga.longitude == pytest.approx(math.degrees(state["lon_rad"]), abs=2e-7)
+            assert parsed["RMC"].mode_indicator == "A" and parsed["RMC"].status == "A"
+            heading_error = (float(parsed["HDT"].heading) - math.degrees(state["heading_rad"]) + 180.0) % 360.0 - 180.0
+            assert abs(heading_error) <= 0.06  # 0.1 degree resolution
+    assert full > 200  # the zig-zag is GPS-aided: ~272 s of 1 Hz fixes
 
 
 # ---------------------------------------------------------------- daemon on wall-clock arrival times

@@ -78,7 +78,8 @@ def _drive(daemon, port: int, events, latency_s: float, rate: float, soak_s: flo
     from navfilter.adapters.nmea0183.decode import split_tag
     from navfilter.adapters.zenoh.keys import nmea_key
     from navfilter.adapters.zenoh.session import loopback_config, open_session
-    from navfilter.service_config import ServiceConfig
+    from navfilter.adapters.nmea0183.estimate_out import NmeaSchedule
+    from navfilter.service_nmea import NmeaOutConfig
 
     prefix = "nav/bench"
     for line in daemon.stderr:  # wait for the daemon's "ready" log line
@@ -117,9 +118,9 @@ def _drive(daemon, port: int, events, latency_s: float, rate: float, soak_s: flo
         daemon.wait(20)
         time.sleep(0.3)
     figures = _bench_figures(sent, received, [mb for _, mb in rss], rate, soak_s)
-    nmea_every = round(ServiceConfig.state_rate_hz / ServiceConfig.nmea_rate_hz)
+    schedule = NmeaSchedule(NmeaOutConfig().rates_hz)  # the daemon's default [output.nmea.rates_hz]
     return figures | {"inputs_counted_by_daemon": inputs_counted, "nmea_out_received": len(nmea_out),
-                      "nmea_out_expected": math.ceil(len(received) / nmea_every)}
+                      "nmea_out_expected": sum(bool(schedule.due(t_s)) for _, t_s in received)}
 
 
 def _bench_figures(sent, received, rss_mb: list[float], rate: float, soak_s: float) -> dict:
