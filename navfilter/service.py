@@ -56,7 +56,7 @@ from navfilter.adapters.zenoh.keys import (KeyKind, alive_key, config_key, daemo
                                            json_too_deep, nmea_out_key, source_of, state_key)
 from navfilter.adapters.zenoh.receivers import RECEIVERS
 from navfilter.adapters.zenoh.session import open_session
-from navfilter.core.filter.navigator import Output
+from navfilter.core.filter.navigator import Output, warm_up
 from navfilter.core.filter.stream import JSON, NMEA
 from navfilter.core.measurement import Kind
 from navfilter.service_config import ServiceConfig
@@ -87,6 +87,13 @@ def other_daemons(session: zenoh.Session, prefix: str, own_zid: str | None = Non
             for reply in session.liveliness().get(daemon_selector(prefix), timeout=_QUERY_TIMEOUT_S)
             if reply.ok is not None}
     return sorted(zids - {own_zid})
+
+
+def _standing_first(alerts: list[dict], limit: int = 48) -> list[dict]:
+    """The filter's alerts for health: active, then acknowledged, then cleared, newest first; at most ``limit``,
+    so a flood of failing sources cannot grow the message."""
+    order = {"active": 0, "acknowledged": 1, "cleared": 2}
+    return sorted(alerts, key=lambda a: (order.get(a["state"], 3), -a["changed_s"]))[:limit]
 
 
 class Daemon:
@@ -176,6 +183,7 @@ class Daemon:
                 "health": s.declare_publisher(health_key(prefix), encoding=zenoh.Encoding.APPLICATION_JSON, **block),
                 "nmea": s.declare_publisher(nmea_out_key(prefix), encoding=zenoh.Encoding.TEXT_PLAIN, **block)}
         self._pubs = pubs
+        warm_up(self.config.ship, self.config.suite)  # the compiled kernels now, not at the first fix
         queryables = [s.declare_queryable(state_key(prefix), self._on_query(lambda: self._latest_state,
                                                                             state_key(prefix))),
                       s.declare_queryable(config_key(prefix), self._on_query(lambda: self._config_json,
@@ -352,7 +360,7 @@ class Daemon:
         now, nav, counts = self.clock(), self.stream.navigator, self.stream.counts
         report = nav.health_report() if nav is not None else {"t": None, "mode": "not_initialised",
                                                                "time_since_fix_s": None, "rejections": {},
-                                                               "sources": {}}
+                                                               "sources": {}, "alerts": []}
         inputs, inputs_omitted = most_relevant({key: {**c, "age_s": now - self._last_arrival[key]}
                                                 for key, c in self.inputs.items()})
         sources, sources_omitted = most_relevant(report["sources"])
@@ -372,7 +380,8 @@ class Daemon:
                          "nmea_out": self.counters["nmea_out"], "health": self.counters["health"],
                          "queue": self._samples.waiting()},
             "latency_ms": percentiles_ms(self._latency_s), "uptime_s": now - self._started,
-            "nmea_out": self._nmea.stats() if self._nmea is not None else {}})
+            "nmea_out": self._nmea.stats() if self._nmea is not None else {},
+            "alerts": _standing_first(report["alerts"])})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
         self.counters["health"] += 1

@@ -19,6 +19,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import jsonschema
 import pynmea2
 import pytest
 import zenoh
@@ -130,19 +131,9 @@ def replay_states(path, options, fusion_delay_s=0.5):
 
 
 def check_against_schema(obj: dict, schema: dict) -> None:
-    """Required keys present and typed as the bundled JSON Schema says (type/enum of each property)."""
-    assert set(schema["required"]) <= obj.keys(), set(schema["required"]) - obj.keys()
-    if schema.get("additionalProperties") is False:
-        assert obj.keys() <= schema["properties"].keys(), obj.keys() - schema["properties"].keys()
-    types = {"number": (int, float), "integer": int, "string": str, "boolean": bool, "object": dict, "null": type(None)}
-    for name, spec in schema["properties"].items():
-        if name not in obj:
-            continue
-        if "enum" in spec:
-            assert obj[name] in spec["enum"], (name, obj[name])
-        if "type" in spec:
-            allowed = spec["type"] if isinstance(spec["type"], list) else [spec["type"]]
-            assert isinstance(obj[name], tuple(types[t] for t in allowed)), (name, obj[name])
+    """The message validates against the bundled JSON Schema (draft 2020-12), by jsonschema."""
+    jsonschema.Draft202012Validator.check_schema(schema)
+    jsonschema.validate(obj, schema, cls=jsonschema.Draft202012Validator)
 
 
 # ---------------------------------------------------------------- shared stream (pure)

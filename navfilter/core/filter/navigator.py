@@ -19,6 +19,7 @@ navigator dispatches each measurement to its part.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -28,6 +29,7 @@ from navfilter.core.measurement import Kind, Measurement
 from navfilter.core.sensors.suite import SensorSuite
 from navfilter.core.ship.params import ShipParams
 
+from . import ekf
 from .fusion import CALIBRATION_STATES, GYRO_CONSIDERED, Fusion
 from .health import HealthMonitor, Reason
 from .initialise import Initialiser
@@ -186,3 +188,18 @@ class Navigator:
         return {"t": t, "mode": mode_name, "time_since_fix_s": since_fix, "rejections": dict(self.health.rejections),
                 "sources": {name: h.as_dict(t) for name, h in self.health.sources.items()},
                 "alerts": self.health.alerts.as_list()}
+
+
+def warm_up(ship: ShipParams, suite: SensorSuite) -> None:
+    """Load the compiled kernels now (numba: from its cache, or compiled on a first run), so that a daemon pays
+    it at start-up and not at its first fix: about 50 MB and 0.5 s from the cache, 10-30 s to compile. Every
+    kernel is called once, on the ship's own model, both process models, and an update of each size."""
+    process = ProcessModel(ship, suite, FilterOptions().noise, 0.0)
+    x = np.zeros(N_STATES)
+    inputs = Inputs(rudder_rad=0.0, rps=ship.propulsion.max_rps / 2.0, pitch_ratio=ship.propulsion.max_pitch_ratio,
+                    torque_nm=0.0, t_rudder_s=0.0, t_propulsion_s=0.0)
+    for model_based in (False, True):
+        process.step_mean(x, inputs, model_based, 0.1)
+        process.propagate_covariance(x, np.eye(N_STATES), inputs, model_based, 0.1)
+    for m in (1, 2, 3):
+        ekf.update(x, np.eye(N_STATES), np.zeros(m), np.zeros(m), np.eye(m, N_STATES), np.eye(m), (), math.inf, ())

@@ -183,7 +183,11 @@ class LiveStream:
                 sentence = parsed.sentence()
                 t_meas_s = self._time_of(None, None, parsed.tag_source or source)
             else:
-                t_meas_s = self._time_of(parsed.tag_time_s, t_arrival_s, parsed.tag_source or source)
+                try:
+                    t_meas_s = self._time_of(parsed.tag_time_s, t_arrival_s, parsed.tag_source or source)
+                except Rejected:
+                    parsed.sentence()  # a broken sentence is reported as that (the root cause), before its time
+                    raise
                 self._advance_ahead(t_meas_s, t_arrival_s, fed)
                 sentence = parsed.sentence()
         except Rejected as rejected:
