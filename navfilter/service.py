@@ -11,33 +11,31 @@ same ``LiveStream`` as replay (navfilter.adapters.replay.make_stream); its outpu
 * ``nmea/out``: the estimate as NMEA 0183 (GGA, RMC, VTG, GNS, GST, ..., honest about dead reckoning), each
   sentence at its ``[output.nmea.rates_hz]`` rate, TAG-blocked with its time; the same sentences on the
   ``[output.nmea]`` UDP/TCP transports, untagged unless ``tag_blocks`` (navfilter.service_nmea);
-* ``config``: a queryable answering the running configuration; ``alive/navfilter``: liveliness token;
-  ``daemon/<zid>``: liveliness token naming the daemon's zenoh session (docs/daemon.md: one daemon per prefix,
-  the health's ``daemon.zid``).
+* ``config``: queryable of the running configuration; ``alive/navfilter``: liveliness token; ``daemon/<zid>``:
+  liveliness token of the daemon's zenoh session (one daemon per prefix, docs/daemon.md; health ``daemon.zid``).
 
-Clock (``[filter] clock``): ``arrival`` uses the wall-clock time at which zenoh delivered a
-sample (live sensors) and advances the horizon on that clock while no sample comes; lines more
-than ``max_clock_offset_s`` from it are rejected. ``measurement`` uses the samples' own (TAG)
-times as the clock, exactly as a replay of a text log: for playing recorded logs at any rate.
-Bad input is counted (health ``decode_rejections`` and per input key) and logged, never fatal.
-Logs are JSON lines on stderr. SIGTERM/SIGINT: inputs closed, the pending measurements fused, outputs
-and a last health published, session closed, exit 0.
+Clock (``[filter] clock``): ``arrival`` uses the wall-clock time at which zenoh delivered a sample (live sensors) and
+advances the horizon on that clock while no sample comes; lines more than ``max_clock_offset_s`` from it are
+rejected. ``measurement`` uses the samples' own (TAG) times as the clock, exactly as a replay of a text log: for
+playing recorded logs at any rate. Health ``input_clock`` tells live sensor data from a playback (its rate) and gives
+the lag behind real time (navfilter.service_lag). Bad input is counted (health ``decode_rejections`` and per input
+key) and logged, never fatal. Logs are JSON lines on stderr. SIGTERM/SIGINT: inputs closed, the pending measurements
+fused, outputs and a last health published, session closed, exit 0.
 
-Bounded intake (navfilter.service_intake): oversized payloads, JSON nested too deep and sources beyond
-``[daemon] max_sources`` are refused before decoding; the queue holds ``[daemon] queue_capacity`` samples and
-drops the oldest (health ``daemon.dropped_backlog``; ``daemon.backlog`` is its length). Once a stop is asked
-for, the daemon fuses for at most ``STOP_BUDGET_S`` more (the queue, the pending measurements; a long
-prediction step is ended from the state hook), the rest counted as ``dropped_at_stop``: a stop takes < 1 s.
+Bounded intake (navfilter.service_intake): oversized payloads, JSON nested too deep and sources beyond ``[daemon]
+max_sources`` are refused before decoding; the queue holds ``[daemon] queue_capacity`` samples and drops the oldest
+(health ``daemon.dropped_backlog``; ``daemon.backlog`` is its length). Once a stop is asked for, the daemon fuses for
+at most ``STOP_BUDGET_S`` more (the queue, the pending measurements; a long prediction step is ended from the state
+hook), the rest counted as ``dropped_at_stop``: a stop takes < 1 s.
 
-Threads (``[daemon] idle``): with ``sleep`` (the default) the zenoh callback only time-stamps a sample and
-puts it on a bounded queue; it runs in zenoh's receiving thread (``indirect=False``), because the
-default hand-over to a Python thread can drop samples when that thread lags, and the main loop blocks on
-the queue. With ``spin`` zenoh keeps the samples in bounded FIFO channels and the main loop polls them
-without sleeping: one core busy all the time, for a lower latency (navfilter.adapters.zenoh.receivers).
-Either way the main loop fuses the samples; each state is published from the Navigator's ``on_state``
-hook the moment it is made, before the rest of the step (the measurement that carried the filter past the
-grid time is fused after it). (Fusing inside the callback saves one thread wake-up, ~0.05 ms, but a slow step then
-back-pressures the link, and under load samples were lost: measured, so not done.)
+Threads (``[daemon] idle``): with ``sleep`` (the default) the zenoh callback only time-stamps a sample and puts it on
+a bounded queue; it runs in zenoh's receiving thread (``indirect=False``), because the default hand-over to a Python
+thread can drop samples when that thread lags, and the main loop blocks on the queue. With ``spin`` zenoh keeps the
+samples in bounded FIFO channels and the main loop polls them without sleeping: one core busy all the time, for a
+lower latency (navfilter.adapters.zenoh.receivers). Either way the main loop fuses the samples; each state is
+published from the Navigator's ``on_state`` hook the moment it is made, before the rest of the step (the measurement
+that carried the filter past the grid time is fused after it). (Fusing inside the callback saves one thread wake-up,
+~0.05 ms, but a slow step then back-pressures the link, and under load samples were lost: measured, so not done.)
 """
 
 from __future__ import annotations
@@ -62,6 +60,7 @@ from navfilter.core.measurement import Kind
 from navfilter.service_config import ServiceConfig
 from navfilter.service_intake import (JSON_TOO_DEEP, PAYLOAD_TOO_LARGE, TOO_MANY_SOURCES, most_relevant, new_sources,
                                       tag_sources)
+from navfilter.service_lag import InputClock
 from navfilter.service_messages import NODE, JsonLog, finite_json, percentiles_ms, state_message
 from navfilter.service_nmea import DaemonNmea
 
@@ -127,6 +126,7 @@ class Daemon:
         self._others: set[str] = set()
         self._stop: threading.Event | None = None
         self._stop_seen: float | None = None
+        self._input_clock = InputClock(config.max_clock_offset_s)
 
     # ----------------------------------------------------------------------------------- zenoh
     def _on_query(self, payload: Callable[[], bytes | None], key: str):
@@ -305,6 +305,7 @@ class Daemon:
             return
         counts["measurements"] += len(fed.measurements)
         for m in fed.measurements:
+            self._input_clock.add(t_arrival_s, m.t_meas_s)
             if m.kind is Kind.POSITION and "n_sats" in m.values:  # GGA's (RMC carries no satellites)
                 self._fix_values = dict(m.values)
         for reason, detail in fed.rejections:
@@ -381,7 +382,7 @@ class Daemon:
                          "queue": self._samples.waiting()},
             "latency_ms": percentiles_ms(self._latency_s), "uptime_s": now - self._started,
             "nmea_out": self._nmea.stats() if self._nmea is not None else {},
-            "alerts": _standing_first(report["alerts"])})
+            "alerts": _standing_first(report["alerts"]), "input_clock": self._input_clock.report(now)})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
         self.counters["health"] += 1
