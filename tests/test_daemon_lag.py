@@ -200,16 +200,12 @@ def test_the_daemon_tells_a_30x_playback_from_live_sensors_and_publishes_the_lag
     (tmp_path / "live").mkdir()
     play_toml, play_client, play_port = write_configs(tmp_path / "play", "playship", "measurement", extra)
     live_toml, _, live_port = write_configs(tmp_path / "live", "liveship", "measurement", extra)
-    daemons = {}
-    starters = [threading.Thread(target=lambda name=name, toml=toml: daemons.__setitem__(name, Daemon(toml)))
-                for name, toml in (("play", play_toml), ("live", live_toml))]
-    for starter in starters:
-        starter.start()
-    for starter in starters:
-        starter.join(60)
+    # one after the other: the first start compiles the kernels into the cache (on a fresh checkout) that the
+    # second one loads, instead of both compiling at once
+    daemons = {"play": Daemon(play_toml)}
     listeners, feed_ended = {}, []
     try:
-        assert set(daemons) == {"play", "live"}, "a daemon did not start"
+        daemons["live"] = Daemon(live_toml)
         listeners = {"play": Listener(play_port, "nav/playship"), "live": Listener(live_port, "nav/liveship")}
         feeder = threading.Thread(target=feed_live,
                                   args=(listeners["live"].session, "nav/liveship", 6.0, feed_ended))
