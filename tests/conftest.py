@@ -25,6 +25,12 @@ SLOW = {
     "tests/test_nmea_decode.py::test_random_tss1_only_raises_nmea_error":
         "3 s: Hypothesis from_regex records; fast: test_tss1_published_example_and_signs and its bad records, "
         "the other decoder fuzz tests",
+    "tests/test_recording_replay.py::test_a_real_recording_of_a_played_trial_replays_on_the_trial_clock":
+        "17 s, real time on loopback (router, record, play); fast: the synthetic recordings' re-basing and fallback",
+    "tests/test_daemon_time_bursts.py::test_time_bursts_reject_no_good_line_and_leave_the_daemon_bounded":
+        "2 x 10-15 s, two daemons each; fast: test_integrity's bursts through the same stream in both clock modes",
+    "tests/test_daemon_nmea_out.py::test_gpsd_reading_the_daemon_udp_output_follows_the_trial_and_shows_dr_with_the_filter_sigma":
+        "10 s with gpsd; fast: test_gpsd_output (the same sentences into gpsd), the daemon's UDP/TCP output tests",
     "tests/test_filter_fuzz.py::test_mutated_and_random_sentences_never_break_the_filter":
         "7.6 s: 100 hypothesis examples through the filter; fast: test_bad_input_is_counted_and_never_produces_nan, "
         "test_nmea_decode's fuzzing",
