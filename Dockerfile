@@ -32,6 +32,9 @@ RUN pip install /tmp/dist/navfilter-*.whl && rm -r /tmp/dist \
     && navfilter --help > /dev/null
 
 USER navfilter
+# the filter's numba kernels compiled into the user's cache now, not at the daemon's first start
+RUN python -c "from navfilter.config import load_ship, load_sensor_suite; \
+from navfilter.core.filter.navigator import warm_up; warm_up(load_ship('zeefakkel'), load_sensor_suite('full'))"
 WORKDIR /home/navfilter
 VOLUME ["/etc/navfilter"]
 # zenoh router of the daemon (zenoh.json5 listen endpoint; tcp/127.0.0.1 by default: use --network host)
