@@ -223,7 +223,7 @@ def _run(bursts, with_arrival: bool):
     for i, (source, t_s, sentence) in enumerate(GOOD):
         for bad_source, t_bad, bad_sentence in inserted.get(i, ()):
             # the bad line arrives now (the good stream's time), whatever its TAG says
-            arrival = GOOD[i - 1][1] + 0.05 if with_arrival else None
+            arrival = GOOD[max(i - 1, 0)][1] + 0.05 if with_arrival else None
             fed = stream.feed("nmea", "", with_tag(bad_source, t_bad, bad_sentence), arrival)
             assert {r for r, _ in fed.rejections} <= VOCABULARY
             outputs += fed.outputs
@@ -251,7 +251,7 @@ def _assert_time_bounded(outputs, t_max_s: float) -> None:
     assert len(states) <= span / OPTIONS.output_period_s + 3
 
 
-@settings(max_examples=25, **FUZZ)
+@settings(max_examples=100, **FUZZ)
 @pytest.mark.parametrize("with_arrival", [True, False], ids=["arrival_times", "text_log"])
 @given(bursts=bad_lines(FAR_OFFSETS))
 def test_far_tag_times_change_nothing_the_good_lines_give(with_arrival, bursts):
@@ -271,7 +271,7 @@ def test_far_tag_times_change_nothing_the_good_lines_give(with_arrival, bursts):
     _assert_time_bounded(outputs, T_LAST + MAX_STEP_S)
 
 
-@settings(max_examples=25, **FUZZ)
+@settings(max_examples=100, **FUZZ)
 @pytest.mark.parametrize("with_arrival", [True, False], ids=["arrival_times", "text_log"])
 @given(bursts=bad_lines(NEAR_OFFSETS))
 def test_jittered_tag_times_are_bounded_and_never_reject_good_lines_by_time(with_arrival, bursts):
@@ -286,6 +286,18 @@ def test_jittered_tag_times_are_bounded_and_never_reject_good_lines_by_time(with
     _assert_outputs_sane(outputs)
     _assert_time_bounded(outputs, T_LAST + MAX_STEP_S + 1.0)  # a bad time inside the window, plus its line's 1 s
 
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: a wrong-timed line before any good one becomes the time guard's "
+                                       "reference; the next 19 good lines are rejected until the jump rule takes them")
+@pytest.mark.parametrize("with_arrival", [True, False], ids=["arrival_times", "text_log"])
+@pytest.mark.parametrize("offset_s", [3600.0, 30 * YEAR_S, -3600.0], ids=["+1h", "+30y", "-1h"])
+def test_a_far_tag_time_on_the_first_line_rejects_no_good_line(with_arrival, offset_s):
+    _, clean_rejections, clean_nav, _ = _clean(with_arrival)
+    bad = [("GP01", T_FIRST + offset_s, GOOD[20][2])]
+    _, good_rejections, navigator, _ = _run([(0, bad)], with_arrival)
+    assert good_rejections == clean_rejections
+    assert _accepted(navigator) == _accepted(clean_nav)
 
 # ----------------------------------------------------------------------------------------------- the recorder
 PREFIX = "nav/fuzz"
@@ -302,7 +314,7 @@ _recorder_payloads = st.one_of(
     st.dictionaries(st.text(max_size=5), json_values, max_size=3).map(lambda v: json.dumps(v).encode()))
 
 
-@settings(max_examples=60, **FUZZ)
+@settings(max_examples=150, **FUZZ)
 @given(st.lists(st.tuples(st.sampled_from(sorted(KEYS)), _recorder_payloads), min_size=1, max_size=6))
 def test_recorder_never_raises_and_loses_nothing(tmp_path_factory, samples):
     path = tmp_path_factory.mktemp("rec") / "fuzz.mcap"
