@@ -288,14 +288,21 @@ def test_jittered_tag_times_are_bounded_and_never_reject_good_lines_by_time(with
 
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: a wrong-timed line before any good one becomes the time guard's "
-                                       "reference; the next 19 good lines are rejected until the jump rule takes them")
+_PASHR = next(i for i, (_, _, sentence) in enumerate(GOOD) if sentence.startswith("$PASHR"))
+_GGA = next(i for i, (_, _, sentence) in enumerate(GOOD) if sentence[3:6] == "GGA")
+
+
+@pytest.mark.xfail(strict=True, reason="a far-timed line before any good one becomes the time guard's reference "
+                                       "(the next 19 good lines rejected); a GGA also puts the navigator there: at "
+                                       "+1 h the flush predicts 36 000 states, at -1 h every good fix is gated")
 @pytest.mark.parametrize("with_arrival", [True, False], ids=["arrival_times", "text_log"])
-@pytest.mark.parametrize("offset_s", [3600.0, 30 * YEAR_S, -3600.0], ids=["+1h", "+30y", "-1h"])
-def test_a_far_tag_time_on_the_first_line_rejects_no_good_line(with_arrival, offset_s):
-    _, clean_rejections, clean_nav, _ = _clean(with_arrival)
-    bad = [("GP01", T_FIRST + offset_s, GOOD[20][2])]
-    _, good_rejections, navigator, _ = _run([(0, bad)], with_arrival)
+@pytest.mark.parametrize("line, offset_s", [(_PASHR, 3600.0), (_PASHR, 30 * YEAR_S), (_PASHR, -3600.0),
+                                            (_GGA, 3600.0), (_GGA, -3600.0)],  # GGA at +30 y: the flush never ends
+                         ids=["pashr+1h", "pashr+30y", "pashr-1h", "gga+1h", "gga-1h"])
+def test_a_far_tag_time_on_the_first_line_changes_nothing_the_good_lines_give(with_arrival, line, offset_s):
+    clean_outputs, clean_rejections, clean_nav, _ = _clean(with_arrival)
+    outputs, good_rejections, navigator, _ = _run([(0, [("GP01", T_FIRST + offset_s, GOOD[line][2])])], with_arrival)
+    _assert_time_bounded(outputs, T_LAST + MAX_STEP_S)
     assert good_rejections == clean_rejections
     assert _accepted(navigator) == _accepted(clean_nav)
 
