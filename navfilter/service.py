@@ -59,7 +59,7 @@ from navfilter.core.filter.stream import JSON, NMEA
 from navfilter.core.measurement import Kind
 from navfilter.service_config import ServiceConfig
 from navfilter.service_intake import (JSON_TOO_DEEP, PAYLOAD_TOO_LARGE, TOO_MANY_SOURCES, most_relevant, new_sources,
-                                      tag_sources)
+                                      standing_alerts, tag_sources)
 from navfilter.service_lag import InputClock
 from navfilter.service_messages import NODE, JsonLog, finite_json, percentiles_ms, state_message
 from navfilter.service_nmea import DaemonNmea
@@ -86,13 +86,6 @@ def other_daemons(session: zenoh.Session, prefix: str, own_zid: str | None = Non
             for reply in session.liveliness().get(daemon_selector(prefix), timeout=_QUERY_TIMEOUT_S)
             if reply.ok is not None}
     return sorted(zids - {own_zid})
-
-
-def _standing_first(alerts: list[dict], limit: int = 48) -> list[dict]:
-    """The filter's alerts for health: active, then acknowledged, then cleared, newest first; at most ``limit``,
-    so a flood of failing sources cannot grow the message."""
-    order = {"active": 0, "acknowledged": 1, "cleared": 2}
-    return sorted(alerts, key=lambda a: (order.get(a["state"], 3), -a["changed_s"]))[:limit]
 
 
 class Daemon:
@@ -382,7 +375,7 @@ class Daemon:
                          "queue": self._samples.waiting()},
             "latency_ms": percentiles_ms(self._latency_s), "uptime_s": now - self._started,
             "nmea_out": self._nmea.stats() if self._nmea is not None else {},
-            "alerts": _standing_first(report["alerts"]), "input_clock": self._input_clock.report(now)})
+            "alerts": standing_alerts(report["alerts"]), "input_clock": self._input_clock.report(now)})
 
     def _publish_health(self, publisher: zenoh.Publisher, final: bool = False) -> None:
         self.counters["health"] += 1

@@ -22,6 +22,8 @@ import heapq
 import math
 from typing import Iterable
 
+from navfilter.core.filter.alerts import AlertState
+
 PAYLOAD_TOO_LARGE = "payload_too_large"
 JSON_TOO_DEEP = "json_too_deep"
 TOO_MANY_SOURCES = "too_many_sources"
@@ -68,3 +70,12 @@ def most_relevant(entries: dict[str, dict], limit: int = HEALTH_LIST_MAX) -> tup
         return entries, 0
     kept = heapq.nsmallest(limit, entries.items(), key=_relevance)
     return dict(sorted(kept)), len(entries) - limit
+
+
+_ALERT_ORDER = {state.value: rank for rank, state in enumerate(AlertState)}
+
+
+def standing_alerts(alerts: list[dict], limit: int = HEALTH_LIST_MAX) -> list[dict]:
+    """The filter's alerts for health: active, then acknowledged, then cleared, newest first; at most ``limit``,
+    so a flood of failing sources cannot grow the message."""
+    return sorted(alerts, key=lambda a: (_ALERT_ORDER.get(a["state"], len(_ALERT_ORDER)), -a["changed_s"]))[:limit]
